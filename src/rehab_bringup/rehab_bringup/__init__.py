@@ -1,0 +1,1 @@
+"""Configurations, protocols, launch files and the session runner."""

@@ -1,0 +1,1 @@
+"""Seed controllers, trajectory generators, the supervisor state machine and their nodes."""

@@ -1,0 +1,1 @@
+"""Seed metrics live and offline, MCAP session recording, replay, analysis and reports."""

@@ -1,0 +1,1 @@
+"""ROS-free core: numpy in, numpy out; no rclpy import here."""
