@@ -1,0 +1,81 @@
+"""The driver contract: topic names, QoS profiles and the rules every driver honours.
+
+A hardware driver replaces ``sim_node`` by publishing and subscribing exactly these topics
+with these QoS profiles (see docs/driver_contract.md). Names are relative so that a station
+namespace (``--ros-args -r __ns:=/station1``) isolates a whole graph.
+"""
+
+from __future__ import annotations
+
+from rclpy.duration import Duration
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    LivelinessPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+
+ROBOT_STATE = 'robot_state'
+JOINT_STATES = 'joint_states'
+INTERACTION_WRENCH = 'interaction_wrench'
+EFFORT_COMMAND = 'effort_command'
+TARGET = 'target'
+NOTES = 'notes'
+NOTE_RESULT = 'note_result'
+DISTURBANCE = 'disturbance'
+SUPERVISOR_STATE = 'supervisor/state'
+CONTROLLER_STATUS = 'controller/status'
+METRICS = 'metrics'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+
+#: Liveliness lease of the control topics: a dead publisher is noticed within this time.
+LIVELINESS_LEASE_S = 0.2
+
+
+def control_qos(depth: int = 10) -> QoSProfile:
+    """QoS of the per-tick control topics (robot_state, target, effort_command).
+
+    Reliable so that lock-step never loses a tick on loopback; volatile so that a late
+    joiner never acts on an old command; automatic liveliness with a short lease so that a
+    crashed driver or controller is detected well inside the 250 ms the supervisor allows.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(seconds=LIVELINESS_LEASE_S),
+    )
+
+
+def latched_qos() -> QoSProfile:
+    """QoS of state that late joiners must see at once (supervisor/state, session metadata)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def status_qos(depth: int = 10) -> QoSProfile:
+    """QoS of decimated status and metrics topics (controller/status, metrics, notes)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+def clock_qos() -> QoSProfile:
+    """QoS of /clock, matching what rclpy's time source subscribes with."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    )

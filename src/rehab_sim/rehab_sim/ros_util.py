@@ -1,0 +1,291 @@
+"""Small helpers shared by every node shell of the graph.
+
+- :func:`declare_config` declares one ROS parameter per field of a frozen config dataclass
+  (description, unit and range taken from the field's metadata) and builds the dataclass.
+- :class:`LiveConfig` validates run-time parameter changes against the same dataclass and
+  either swaps the whole snapshot or refuses the change with a reason (old value kept).
+- :func:`run_node` is the ``main`` of every executable: init, build the node, spin it on the
+  EventsExecutor, and shut down cleanly; a configuration error at start-up exits with code 2
+  and a one-line reason.
+
+Field metadata convention (used by the cores' config dataclasses)::
+
+    gain: float = field(default=1.0, metadata={
+        'description': 'adaptation gain gamma_I', 'unit': '1', 'range': (0.0, 100.0)})
+
+Tuple fields become array parameters; ``None`` defaults are not allowed (ROS parameters need
+a type).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import signal
+import sys
+import typing
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, TypeVar
+
+import rclpy
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+C = TypeVar('C')
+
+
+class StartupError(RuntimeError):
+    """A node cannot start: bad parameters, unknown robot, missing file. Exit code 2."""
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def _is_tuple(tp: Any) -> bool:
+    return typing.get_origin(tp) is tuple
+
+
+def _describe(f: dataclasses.Field[Any]) -> str:
+    meta = f.metadata
+    text = str(meta.get('description', f.name))
+    unit = meta.get('unit')
+    if unit:
+        text += f' [{unit}]'
+    rng = meta.get('range')
+    if rng is not None:
+        text += f' (range {rng[0]} .. {rng[1]})'
+    return text
+
+
+def _default(f: dataclasses.Field[Any]) -> Any:
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    raise StartupError(f'config field {f.name!r} has no default; cannot declare it')
+
+
+def _to_param_value(value: Any) -> Any:
+    if isinstance(value, tuple):
+        if all(isinstance(v, bool) for v in value):
+            return list(value)
+        if all(isinstance(v, str) for v in value):
+            return list(value)
+        return [float(v) for v in value]
+    if isinstance(value, float) and math.isinf(value):
+        return value
+    return value
+
+
+def _from_param_value(tp: Any, value: Any, name: str) -> Any:
+    """Convert a ROS parameter value back to the dataclass field's type."""
+    if _is_tuple(tp):
+        args = typing.get_args(tp)
+        elem = args[0] if args else float
+        try:
+            return tuple(elem(v) for v in value)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f'parameter {name!r}: cannot read {value!r} as a list') from exc
+    if tp is float:
+        return float(value)
+    if tp is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise ValueError(f'parameter {name!r}: {value!r} is not an integer')
+        return int(value)
+    if tp is bool:
+        return bool(value)
+    if tp is str:
+        return str(value)
+    return value
+
+
+def _check_range(f: dataclasses.Field[Any], value: Any) -> None:
+    rng = f.metadata.get('range')
+    if rng is None:
+        return
+    lo, hi = rng
+    values = value if isinstance(value, tuple) else (value,)
+    for v in values:
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if math.isnan(float(v)) or not (lo <= v <= hi):
+                unit = f.metadata.get('unit', '')
+                raise ValueError(
+                    f'parameter {f.name!r} = {value!r} is outside {lo} .. {hi} {unit}'.rstrip())
+
+
+def build_config(cls: type[C], values: Mapping[str, Any]) -> C:
+    """Build ``cls`` from plain values, checking ranges; raise ValueError with the field."""
+    types = _field_types(cls)
+    kwargs: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        if f.name not in values:
+            continue
+        value = _from_param_value(types[f.name], values[f.name], f.name)
+        _check_range(f, value)
+        kwargs[f.name] = value
+    unknown = set(values) - {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    if unknown:
+        valid = ', '.join(f.name for f in dataclasses.fields(cls))  # type: ignore[arg-type]
+        raise ValueError(f'unknown parameter(s) {sorted(unknown)}; valid: {valid}')
+    return cls(**kwargs)
+
+
+def declare_config(node: Node, cls: type[C], prefix: str = '',
+                   defaults: Mapping[str, Any] | None = None) -> C:
+    """Declare every field of ``cls`` as ``<prefix><field>`` and build the config.
+
+    ``defaults`` override the dataclass defaults (e.g. per-robot values) but not values the
+    user passed with ``--ros-args -p``. Raises :class:`StartupError` on an invalid value.
+    """
+    types = _field_types(cls)
+    values: dict[str, Any] = {}
+    for f in dataclasses.fields(cls):  # type: ignore[arg-type]
+        default = (defaults or {}).get(f.name, _default(f))
+        descriptor = ParameterDescriptor(description=_describe(f))
+        rng = f.metadata.get('range')
+        tp = types[f.name]
+        if rng is not None and tp is float:
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(rng[0]), to_value=float(rng[1]), step=0.0)]
+        elif rng is not None and tp is int:
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(rng[0]), to_value=int(rng[1]), step=1)]
+        param_value = _to_param_value(default)
+        if isinstance(param_value, list) and not param_value:
+            ptype = _empty_array_type(tp)
+            node.declare_parameter(prefix + f.name, ptype, descriptor)
+            param = node.get_parameter(prefix + f.name)
+            values[f.name] = param.value if param.value is not None else ()
+            continue
+        try:
+            param = node.declare_parameter(prefix + f.name, param_value, descriptor)
+        except Exception as exc:  # rclpy raises several types for invalid overrides
+            raise StartupError(f'parameter {prefix + f.name!r}: {exc}') from exc
+        values[f.name] = param.value
+    try:
+        return build_config(cls, values)
+    except (ValueError, TypeError) as exc:
+        raise StartupError(f'{node.get_name()}: invalid configuration: {exc}') from exc
+
+
+def _empty_array_type(tp: Any) -> Parameter.Type:
+    args = typing.get_args(tp)
+    elem = args[0] if args else float
+    if elem is str:
+        return Parameter.Type.STRING_ARRAY
+    if elem is int:
+        return Parameter.Type.INTEGER_ARRAY
+    if elem is bool:
+        return Parameter.Type.BOOL_ARRAY
+    return Parameter.Type.DOUBLE_ARRAY
+
+
+class LiveConfig:
+    """Run-time reconfiguration of a config dataclass with all-or-nothing validation.
+
+    ``apply`` receives the validated new config and may raise ValueError to refuse it (for
+    example when a change is unsafe in the current state); the old snapshot is kept then.
+    ``frozen`` names fields that cannot change at run time (e.g. the robot).
+    """
+
+    def __init__(self, node: Node, cls: type[C], current: C, apply: Callable[[C], None],
+                 prefix: str = '', frozen: Sequence[str] = ()) -> None:
+        self._node = node
+        self._cls = cls
+        self.current: Any = current
+        self._apply = apply
+        self._prefix = prefix
+        self._frozen = set(frozen)
+        self._names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+        node.add_on_set_parameters_callback(self._on_set)
+
+    def _on_set(self, params: list[Parameter]) -> SetParametersResult:
+        changes: dict[str, Any] = {}
+        for p in params:
+            if not p.name.startswith(self._prefix):
+                continue
+            name = p.name[len(self._prefix):]
+            if name not in self._names:
+                continue
+            if name in self._frozen:
+                return SetParametersResult(
+                    successful=False, reason=f'{p.name} cannot change while running')
+            changes[name] = p.value
+        if not changes:
+            return SetParametersResult(successful=True)
+        values = {f.name: getattr(self.current, f.name)
+                  for f in dataclasses.fields(self._cls)}  # type: ignore[arg-type]
+        values.update(changes)
+        try:
+            candidate = build_config(self._cls, values)
+            self._apply(candidate)
+        except (ValueError, TypeError) as exc:
+            self._node.get_logger().warning(f'parameter change refused: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.current = candidate
+        self._node.get_logger().info(f'parameters changed: {sorted(changes)}')
+        return SetParametersResult(successful=True)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def spin(executor: Any) -> None:
+    """Spin until shutdown. SIGINT and SIGTERM both end it with KeyboardInterrupt.
+
+    ``EventsExecutor.spin()`` in the Jazzy wheels neither returns nor raises on SIGINT (it
+    busy-loops after the context shuts down), so we spin in bounded slices instead: the
+    Python signal handler runs between slices, at most 0.1 s after the signal.
+    """
+    signal.signal(signal.SIGTERM, _raise_interrupt)
+    while rclpy.ok(context=executor.context):
+        executor.spin_once(timeout_sec=0.1)
+
+
+def run_node(factory: Callable[[], Node], args: list[str] | None = None,
+             on_shutdown: Callable[[Node], None] | None = None) -> int:
+    """Run one node on the EventsExecutor until SIGINT/SIGTERM or external shutdown.
+
+    Returns the process exit code: 0 on a clean stop, 2 when the node could not start
+    (:class:`StartupError` or ValueError while building it), 1 on an unexpected crash.
+    ``on_shutdown`` runs before the node is destroyed (save state, send zero effort...).
+    """
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args)
+    node: Node | None = None
+    code = 0
+    try:
+        try:
+            node = factory()
+        except (StartupError, ValueError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        executor = EventsExecutor()
+        executor.add_node(node)
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # noqa: BLE001 - log, then exit non-zero; the sim's watchdog keeps safety
+        import traceback
+        traceback.print_exc()
+        code = 1
+    finally:
+        if node is not None:
+            if on_shutdown is not None:
+                try:
+                    on_shutdown(node)
+                except Exception as exc:  # noqa: BLE001
+                    print(f'error during shutdown: {exc}', file=sys.stderr)
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
