@@ -20,7 +20,8 @@ setup(
     maintainer='rehab-ros maintainers',
     maintainer_email='maintainers@rehab-ros.org',
     description=(
-        'MuJoCo models of the seed robots, the virtual patient and the simulator node (the reference driver).'
+        'MuJoCo models of the seed robots, the virtual patient and the simulator node'
+        ' (the reference driver).'
     ),
     license='Apache-2.0',
     entry_points={

@@ -88,3 +88,13 @@ def test_state_round_trip_and_validation() -> None:
         other.set_state({'I_hat': [0.1], 'B_hat': [0.0], 'G_hat': [1e9]})
     with pytest.raises(ConfigError, match='B_hat'):
         other.set_state({'I_hat': [0.1], 'G_hat': [1.0]})
+
+
+def test_estimates_freeze_while_the_torque_saturates() -> None:
+    ctl = FreeRegressorController(FreeRegressorConfig(), 1)  # 1.2 N*m limit
+    before = ctl.get_state()
+    out = ctl.step(control_input(0.0, 0.0, 0.0, ([1.0], [0.0], [0.0])), 1e-3)  # 1 rad off
+    assert out.saturated and abs(out.effort[0]) == pytest.approx(1.2)
+    assert ctl.get_state() == before
+    out = ctl.step(control_input(0.0, 0.0, 0.0, ([1e-4], [0.0], [0.0])), 1e-3)
+    assert not out.saturated and ctl.get_state() != before

@@ -72,7 +72,7 @@ class DomainLease:
 
 
 def format_params(params: Mapping[str, Any]) -> list[str]:
-    """``{'robot': 'elbow', 'gains': [1, 2]}`` -> ``['-p', 'robot:=elbow', '-p', 'gains:=[1, 2]']``."""
+    """``{'robot': 'elbow', 'k': [1, 2]}`` -> ``['-p', 'robot:=elbow', '-p', 'k:=[1, 2]']``."""
     out: list[str] = []
     for key, value in params.items():
         if isinstance(value, bool):

@@ -1,1 +1,3 @@
-"""MuJoCo models of the seed robots, the virtual patient and the simulator node (the reference driver)."""
+"""MuJoCo models of the seed robots, the virtual patient and the simulator node
+(the reference driver).
+"""

@@ -25,7 +25,8 @@ For the plant ``I_R th'' + B_R th' + G l sin(th) = tau_m + tau_int`` (eq. 4) the
 ``V' = -(B_R + K) s^2 <= 0`` (eq. 23). Additions a real device needs (SPEC 2.1): the
 estimates are projected onto [min, max] boxes (projection only ever removes a component
 that would increase |estimate error| outside the box, so V' <= 0 still holds when the
-true values lie inside), and the torque saturates at ``effort_limit``.
+true values lie inside), and the torque saturates at ``effort_limit`` (adaptation is frozen
+on saturated ticks, where the applied torque is not the law's).
 
 ``assistance`` reports the motor torque minus its gravity-compensation term
 ``G_hat l sin(th)``.
@@ -165,13 +166,17 @@ class FreeRegressorController(Controller[FreeRegressorConfig]):
         gravity = self.g_hat * self.l * sin_th  # erratum E3: G l sin(theta)
         tau = self.i_hat * v_dot + self.b_hat * v + gravity - inp.interaction - self.k * s
         effort, saturated = saturate(tau, self.effort_limit)
-        # Adaptation (eqs. 20-22 as derivatives, E3) with projection onto the boxes.
-        i_lo, i_hi = cfg.inertia_bounds
-        b_lo, b_hi = cfg.damping_bounds
-        g_lo, g_hi = cfg.weight_bounds
-        self.i_hat = np.clip(self.i_hat - dt * cfg.gamma_inertia * v_dot * s, i_lo, i_hi)
-        self.b_hat = np.clip(self.b_hat - dt * cfg.gamma_damping * v * s, b_lo, b_hi)
-        self.g_hat = np.clip(self.g_hat - dt * cfg.gamma_weight * self.l * s * sin_th, g_lo, g_hi)
+        # Adaptation (eqs. 20-22 as derivatives, E3) with projection onto the boxes. While
+        # the command saturates the applied torque is not eq. 18, so eq. 23 does not hold
+        # and a patient pushing against the limit would only inflate the estimates: freeze.
+        if not saturated:
+            i_lo, i_hi = cfg.inertia_bounds
+            b_lo, b_hi = cfg.damping_bounds
+            g_lo, g_hi = cfg.weight_bounds
+            self.i_hat = np.clip(self.i_hat - dt * cfg.gamma_inertia * v_dot * s, i_lo, i_hi)
+            self.b_hat = np.clip(self.b_hat - dt * cfg.gamma_damping * v * s, b_lo, b_hi)
+            self.g_hat = np.clip(
+                self.g_hat - dt * cfg.gamma_weight * self.l * s * sin_th, g_lo, g_hi)
         self.last_s = s
         params: dict[str, float] = {}
         params.update(joint_parameters('I_hat', self.i_hat))

@@ -30,6 +30,7 @@ skew symmetry of ``M' - 2C`` and ``x~' = s - Lambda x~``::
 
 so ``theta_hat' = -Gamma^-1 Y^T s`` gives ``V' <= 0`` (decay disabled, lambda = inf).
 The paper's gains satisfy N >= 0 with the default Lambda = K_rp / K_rd = 3 1/s.
+Adaptation is held on ticks where the force saturates (the proof needs the exact law).
 
 ``model = 'non_inertial'`` keeps only the position-dependent force terms G(x) - the
 assist-as-needed controller of the seed's reference [62] used as the comparison
@@ -222,10 +223,14 @@ class InternalModelController(Controller[InternalModelConfig]):
         if math.isfinite(c.decay_lambda):
             gram = y @ y.T + 1e-12 * np.eye(self.n)
             rate -= (1.0 / c.decay_lambda) * (y.T @ np.linalg.solve(gram, y_theta))
+        effort, saturated = saturate(force, self.effort_limit)
+        if saturated:
+            # The applied force is not eq. 5.7's, so the Lyapunov argument does not cover
+            # this tick: hold the estimates rather than learn from a clipped command.
+            rate = np.zeros_like(rate)
         self.last_rate = rate
         self.last_s = s
         self.theta = self.theta + dt * rate
-        effort, saturated = saturate(force, self.effort_limit)
         params: dict[str, float] = {'theta_norm': float(np.linalg.norm(self.theta))}
         params.update(joint_parameters('s', s))
         return ControlOutput(effort=effort, assistance=effort.copy(),

@@ -1,0 +1,400 @@
+"""Therapy metrics of the seeds as pure functions and streaming accumulators (ROS-free).
+
+Units. Joint quantities are in the robot's SI units: rad (revolute) or m (prismatic) for
+positions, N*m or N for efforts. Work of a joint effort over its own coordinate is then in J
+(N*m x rad or N x m). The seed 000 work index multiplies the *tip force* f_e (N) by the
+*joint angle* increment (rad), so its unit is N*rad (numerically J per metre of lever arm);
+both are offered and named apart (``work_index`` vs ``work``).
+
+Every batch function has a streaming twin (an ``*Accumulator`` class) that gives the same
+number sample by sample, so the live metrics node and the offline analysis agree.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from rehab_metrics.errors import MetricInputError
+
+FloatArray = NDArray[np.float64]
+
+__all__ = [
+    'AssistanceEpisode',
+    'AssistanceTracker',
+    'BoxStats',
+    'FloatArray',
+    'SUCCESS_WINDOW',
+    'SuccessRateWindow',
+    'TrackingAccumulator',
+    'box_stats',
+    'effort_ratio',
+    'individuation_ratio',
+    'individuation_summary',
+    'max_rom',
+    'motor_function_index',
+    'position_error',
+    'strength_index',
+    'success_rate',
+    'work_index',
+]
+
+SUCCESS_WINDOW = 25
+"""Notes in the moving success-rate window (seed 003 ch. 2: "the 25 preceding notes")."""
+
+INDIVIDUATION_RATIO_LIMIT = 1.25
+"""Blocked notes with wrong > 1.25 x right finger force are taken as a wrong-note attempt
+and dropped from the individuation analysis (seed 003 ch. 2)."""
+
+
+def _vector(x: ArrayLike, name: str) -> FloatArray:
+    a = np.asarray(x, dtype=np.float64)
+    if a.ndim != 1:
+        raise MetricInputError(f'{name} must be a 1-D sequence of samples, got shape {a.shape}')
+    if a.size == 0:
+        raise MetricInputError(f'{name} is empty: no samples')
+    if not np.all(np.isfinite(a)):
+        raise MetricInputError(f'{name} holds non-finite samples (NaN or inf)')
+    return a
+
+
+def _pair(a: ArrayLike, b: ArrayLike, na: str, nb: str) -> tuple[FloatArray, FloatArray]:
+    x, y = _vector(a, na), _vector(b, nb)
+    if x.shape != y.shape:
+        raise MetricInputError(f'{na} has {x.size} samples but {nb} has {y.size}')
+    return x, y
+
+
+# ------------------------------------------------------------------------------------------
+# Seed 000: P, ROM, S, W
+# ------------------------------------------------------------------------------------------
+
+def motor_function_index(theta_d: ArrayLike, theta: ArrayLike) -> float:
+    """Motor function index P = 1 - |sum theta_d - sum theta| / sum theta_d (seed 000 eq. 24).
+
+    ``theta_d`` is the desired (rehab) trajectory, ``theta`` the measured angle, sampled at
+    the same instants (rad). P = 1 for perfect tracking. The seed states P in [0, 1]; the
+    formula itself can go below 0 (actual sum more than twice the desired) and we return the
+    raw value so that nothing is hidden. NaN when sum theta_d = 0 (P undefined).
+    """
+    d, a = _pair(theta_d, theta, 'theta_d', 'theta')
+    sd = float(np.sum(d))
+    if sd == 0.0:
+        return math.nan
+    return 1.0 - abs(sd - float(np.sum(a))) / sd
+
+
+def max_rom(theta: ArrayLike) -> float:
+    """Maximum range of motion theta_maxROM = max_k theta(k) (seed 000 eq. 25), rad."""
+    return float(np.max(_vector(theta, 'theta')))
+
+
+def strength_index(force: ArrayLike) -> float:
+    """Strength index S = max_k f_e(k) (seed 000 eq. 26), N (or the unit of ``force``)."""
+    return float(np.max(_vector(force, 'force')))
+
+
+def work_index(force: ArrayLike, theta: ArrayLike) -> float:
+    """Work index W = sum_k f_e(k) * (theta(k) - theta(k-1)), k = 2..N (seed 000 eq. 27).
+
+    The force of sample k multiplies the increment that ends at sample k. With f_e in N and
+    theta in rad this is N*rad (the seed writes J); with a joint effort in N*m it is J.
+    Signed: motion against the force counts negative. One sample gives 0.
+    """
+    f, th = _pair(force, theta, 'force', 'theta')
+    return float(np.sum(f[1:] * np.diff(th)))
+
+
+# ------------------------------------------------------------------------------------------
+# Seed 002: position error
+# ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PositionError:
+    """Statistics of e = target - actual over the samples (same unit as the inputs)."""
+
+    rms: float
+    max_abs: float
+    mean_abs: float
+    n: int
+
+
+def position_error(target: ArrayLike, actual: ArrayLike) -> PositionError:
+    """RMS, maximum and mean absolute of target - actual (seed 002 Table 4.2)."""
+    d, a = _pair(target, actual, 'target', 'actual')
+    e = d - a
+    return PositionError(rms=float(np.sqrt(np.mean(e * e))), max_abs=float(np.max(np.abs(e))),
+                         mean_abs=float(np.mean(np.abs(e))), n=int(e.size))
+
+
+class TrackingAccumulator:
+    """Streaming P, ROM, S, W and position error for n joints (seed 000 and seed 002).
+
+    ``update(target, position, force)`` takes arrays of shape (n,): desired and measured
+    positions (rad | m) and the force used for S and W (any unit; the caller names it).
+    The results equal the batch functions above on the stacked samples.
+    """
+
+    def __init__(self, n: int) -> None:
+        if n <= 0:
+            raise MetricInputError(f'a tracking accumulator needs at least one joint, got {n}')
+        self.n = n
+        self.count = 0
+        self._sum_d = np.zeros(n)
+        self._sum_a = np.zeros(n)
+        self._sum_e2 = np.zeros(n)
+        self._sum_abs = np.zeros(n)
+        self._max_abs = np.zeros(n)
+        self._max_pos = np.full(n, -math.inf)
+        self._min_pos = np.full(n, math.inf)
+        self._max_force = np.full(n, -math.inf)
+        self._work = np.zeros(n)
+        self._prev: FloatArray | None = None
+
+    def update(self, target: FloatArray, position: FloatArray, force: FloatArray) -> None:
+        for name, arr in (('target', target), ('position', position), ('force', force)):
+            if arr.shape != (self.n,):
+                raise MetricInputError(f'{name} has shape {arr.shape}, expected ({self.n},)')
+        e = target - position
+        self._sum_d += target
+        self._sum_a += position
+        self._sum_e2 += e * e
+        self._sum_abs += np.abs(e)
+        self._max_abs = np.maximum(self._max_abs, np.abs(e))
+        self._max_pos = np.maximum(self._max_pos, position)
+        self._min_pos = np.minimum(self._min_pos, position)
+        self._max_force = np.maximum(self._max_force, force)
+        if self._prev is not None:
+            self._work += force * (position - self._prev)
+        self._prev = position.copy()
+        self.count += 1
+
+    def _per_joint(self, values: FloatArray) -> list[float]:
+        if self.count == 0:
+            return [math.nan] * self.n
+        return [float(v) for v in values]
+
+    def motor_function_index(self) -> list[float]:
+        out = []
+        for sd, sa in zip(self._sum_d, self._sum_a, strict=True):
+            out.append(math.nan if self.count == 0 or sd == 0.0
+                       else 1.0 - abs(float(sd) - float(sa)) / float(sd))
+        return out
+
+    def rom_max(self) -> list[float]:
+        return self._per_joint(self._max_pos)
+
+    def rom_min(self) -> list[float]:
+        return self._per_joint(self._min_pos)
+
+    def strength(self) -> list[float]:
+        return self._per_joint(self._max_force)
+
+    def work(self) -> list[float]:
+        return self._per_joint(self._work)
+
+    def error_rms(self) -> list[float]:
+        return self._per_joint(np.sqrt(self._sum_e2 / max(self.count, 1)))
+
+    def error_max(self) -> list[float]:
+        return self._per_joint(self._max_abs)
+
+    def error_mean_abs(self) -> list[float]:
+        return self._per_joint(self._sum_abs / max(self.count, 1))
+
+
+# ------------------------------------------------------------------------------------------
+# Seed 002: assistance episodes from the supervisor state
+# ------------------------------------------------------------------------------------------
+
+@dataclass
+class AssistanceEpisode:
+    """One stay in the ASSISTING state: start and end time (s); ``end`` None while open."""
+
+    start: float
+    end: float | None = None
+
+    def duration(self, now: float) -> float:
+        return (self.end if self.end is not None else now) - self.start
+
+
+@dataclass
+class AssistanceTracker:
+    """Counts entries into the assisting state and the time spent in it (seed 002 Table 4.3).
+
+    ``update(t, assisting)`` is called with every supervisor state (time in s, True while
+    the supervisor is in position-control assistance). Each False -> True edge opens an
+    episode, True -> False closes it. Out-of-order times are ignored (kept monotonic).
+    """
+
+    episodes: list[AssistanceEpisode] = field(default_factory=list)
+    last_time: float = -math.inf
+    assisting: bool = False
+
+    def update(self, t: float, assisting: bool) -> None:
+        if t < self.last_time:
+            return
+        self.last_time = t
+        if assisting and not self.assisting:
+            self.episodes.append(AssistanceEpisode(start=t))
+        elif not assisting and self.assisting:
+            self.episodes[-1].end = t
+        self.assisting = assisting
+
+    def count(self, t0: float = -math.inf, t1: float = math.inf) -> int:
+        """Episodes that started in [t0, t1)."""
+        return sum(1 for e in self.episodes if t0 <= e.start < t1)
+
+    def duration(self, now: float, t0: float = -math.inf, t1: float = math.inf) -> float:
+        """Assisting time (s) inside [t0, min(t1, now)] (open episodes end at ``now``)."""
+        total = 0.0
+        hi_all = min(t1, now)
+        for e in self.episodes:
+            lo = max(e.start, t0)
+            hi = min(e.end if e.end is not None else now, hi_all)
+            if hi > lo:
+                total += hi - lo
+        return total
+
+
+# ------------------------------------------------------------------------------------------
+# Seed 003 ch. 2: success rate, effort, individuation
+# ------------------------------------------------------------------------------------------
+
+def success_rate(hits: Sequence[bool], window: int = SUCCESS_WINDOW) -> float:
+    """Fraction of hits among the last ``window`` notes (seed 003 ch. 2).
+
+    Before ``window`` notes have been played the rate is over the notes so far (the window
+    is not padded with misses). NaN with no notes.
+    """
+    if window <= 0:
+        raise MetricInputError(f'window must be >= 1 note, got {window}')
+    last = list(hits)[-window:]
+    if not last:
+        return math.nan
+    return sum(1 for h in last if h) / len(last)
+
+
+class SuccessRateWindow:
+    """Streaming form of :func:`success_rate`: ``add(hit)`` returns the rate after it."""
+
+    def __init__(self, window: int = SUCCESS_WINDOW) -> None:
+        if window <= 0:
+            raise MetricInputError(f'window must be >= 1 note, got {window}')
+        self.window = window
+        self._last: deque[bool] = deque(maxlen=window)
+        self.count = 0
+
+    def add(self, hit: bool) -> float:
+        self._last.append(bool(hit))
+        self.count += 1
+        return self.rate()
+
+    def rate(self) -> float:
+        if not self._last:
+            return math.nan
+        return sum(self._last) / len(self._last)
+
+
+def effort_ratio(peak_force: float, isometric_max: float) -> float:
+    """Effort on a blocked note = peak force / isometric maximum of that finger (seed 003)."""
+    if not isometric_max > 0.0 or not math.isfinite(isometric_max):
+        raise MetricInputError(f'isometric_max must be a finite force > 0 N, got {isometric_max}')
+    return float(peak_force) / float(isometric_max)
+
+
+def individuation_ratio(wrong: float, right: float, min_force: float,
+                        ratio_limit: float = INDIVIDUATION_RATIO_LIMIT) -> float:
+    """Individuation of one blocked single-finger note: wrong / right normalised force.
+
+    ``wrong`` and ``right`` are the peak forces of the finger that should stay still and of
+    the finger that should move, each already normalised by its isometric maximum (seed 003
+    ch. 2). Returns NaN for the notes the seed excludes: wrong > ``ratio_limit`` x right
+    (the subject tried the wrong note) or neither finger above ``min_force`` (no measurable
+    force: the note was missed entirely). 0 = perfect individuation.
+    """
+    if not (math.isfinite(wrong) and math.isfinite(right)):
+        return math.nan
+    if wrong < min_force and right < min_force:
+        return math.nan
+    if wrong > ratio_limit * right:
+        return math.nan
+    return wrong / right
+
+
+def individuation_summary(pairs: Iterable[tuple[float, float]], min_force: float,
+                          ratio_limit: float = INDIVIDUATION_RATIO_LIMIT) -> tuple[float, int]:
+    """Session individuation of one finger: mean wrong / mean right over the kept notes.
+
+    ``pairs`` are (wrong, right) normalised peak forces of blocked notes aimed at that
+    finger. The seed divides "the average maximum normalized force applied by the incorrect
+    finger by that of the correct finger" after the exclusions of
+    :func:`individuation_ratio`. Returns (value, number of notes kept); NaN when none kept.
+    """
+    kept = [(w, r) for w, r in pairs
+            if not math.isnan(individuation_ratio(w, r, min_force, ratio_limit))]
+    if not kept:
+        return math.nan, 0
+    mean_w = sum(w for w, _ in kept) / len(kept)
+    mean_r = sum(r for _, r in kept) / len(kept)
+    return mean_w / mean_r, len(kept)
+
+
+# ------------------------------------------------------------------------------------------
+# Distributions (seed 000 Fig. 13-16)
+# ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class BoxStats:
+    """Box-plot numbers of a sample: quartiles by linear interpolation, Tukey whiskers.
+
+    ``whisker_low``/``whisker_high`` are the most extreme data within 1.5 IQR of the box
+    (the convention of MATLAB's boxplot, which the seed's "+" outliers in Fig. 15 follow);
+    ``minimum``/``maximum`` are the extreme data points; ``outliers`` lie beyond the whiskers.
+    """
+
+    n: int
+    mean: float
+    sd: float
+    median: float
+    q1: float
+    q3: float
+    whisker_low: float
+    whisker_high: float
+    minimum: float
+    maximum: float
+    outliers: tuple[float, ...]
+
+    def as_dict(self) -> dict[str, object]:
+        return {'n': self.n, 'mean': self.mean, 'sd': self.sd, 'median': self.median,
+                'q1': self.q1, 'q3': self.q3, 'whisker_low': self.whisker_low,
+                'whisker_high': self.whisker_high, 'min': self.minimum, 'max': self.maximum,
+                'outliers': list(self.outliers)}
+
+
+def box_stats(values: ArrayLike, whisker: float = 1.5) -> BoxStats:
+    """Median, quartiles, whiskers and outliers of ``values`` (NaNs dropped).
+
+    ``sd`` is the sample standard deviation (n - 1); 0 for a single value.
+    """
+    a = np.asarray(values, dtype=np.float64).ravel()
+    a = a[~np.isnan(a)]
+    if a.size == 0:
+        raise MetricInputError('box statistics need at least one finite value')
+    if not np.all(np.isfinite(a)):
+        raise MetricInputError('box statistics got an infinite value')
+    q1, med, q3 = (float(v) for v in np.percentile(a, [25.0, 50.0, 75.0]))
+    iqr = q3 - q1
+    lo_fence, hi_fence = q1 - whisker * iqr, q3 + whisker * iqr
+    inside = a[(a >= lo_fence) & (a <= hi_fence)]
+    outliers = tuple(float(v) for v in np.sort(a[(a < lo_fence) | (a > hi_fence)]))
+    return BoxStats(n=int(a.size), mean=float(np.mean(a)),
+                    sd=float(np.std(a, ddof=1)) if a.size > 1 else 0.0,
+                    median=med, q1=q1, q3=q3,
+                    whisker_low=float(np.min(inside)), whisker_high=float(np.max(inside)),
+                    minimum=float(np.min(a)), maximum=float(np.max(a)), outliers=outliers)
