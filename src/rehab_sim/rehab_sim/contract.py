@@ -72,10 +72,33 @@ def status_qos(depth: int = 10) -> QoSProfile:
 
 
 def clock_qos() -> QoSProfile:
-    """QoS of /clock, matching what rclpy's time source subscribes with."""
+    """QoS of /clock subscribers, matching what rclpy's time source subscribes with."""
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,
         depth=1,
         reliability=ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.VOLATILE,
     )
+
+
+def clock_publisher_qos() -> QoSProfile:
+    """QoS of the /clock *publisher*: reliable, so both reliable and best-effort readers match.
+
+    A reliable writer serves best-effort readers (rclpy's time source) and reliable ones
+    (a recorder or a test that must not lose a tick); a best-effort writer would match only
+    the former.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=10,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+#: Default command watchdog of the driver contract, s: no fresh command for this long ->
+#: safe damping torque (STATUS_WATCHDOG).
+WATCHDOG_TIMEOUT_S = 0.05
+
+#: Default lock-step wait for the command answering a tick, s (then STATUS_LOCKSTEP_MISS).
+LOCKSTEP_TIMEOUT_S = 0.5

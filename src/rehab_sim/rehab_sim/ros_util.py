@@ -152,6 +152,8 @@ def declare_config(node: Node, cls: type[C], prefix: str = '',
         descriptor = ParameterDescriptor(description=_describe(f))
         rng = f.metadata.get('range')
         tp = types[f.name]
+        if rng is not None and not all(math.isfinite(float(b)) for b in rng):
+            rng = None  # DDS descriptors need finite bounds; build_config still checks
         if rng is not None and tp is float:
             descriptor.floating_point_range = [FloatingPointRange(
                 from_value=float(rng[0]), to_value=float(rng[1]), step=0.0)]

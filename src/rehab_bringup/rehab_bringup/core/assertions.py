@@ -84,13 +84,13 @@ REDUCERS: dict[str, Callable[[Sequence[float]], float]] = {
 FUNCS = (*REDUCERS, 'abs')
 SELECTOR_BUILTINS = ('condition', 'subject', 'repetition')
 
-_TOKEN = re.compile(r'''
+_TOKEN = re.compile(r"""
     (?P<ws>\s+)
   | (?P<num>(\d+\.\d*|\.\d+|\d+)([eE][-+]?\d+)?)
   | (?P<str>'[^']*'|"[^"]*")
   | (?P<name>[A-Za-z_][A-Za-z0-9_.]*)
   | (?P<op><=|>=|==|!=|[<>+\-*/()\[\],=%])
-''', re.VERBOSE)
+""", re.VERBOSE)
 
 
 @dataclass(frozen=True)

@@ -211,7 +211,7 @@ def deviation(target: Sequence[float] | FloatArray, position: Sequence[float] | 
     tgt = np.asarray(target, dtype=float)
     pos = np.asarray(position, dtype=float)
     if tgt.shape != pos.shape or tgt.size == 0:
-        raise ValueError(f'target {tgt.shape} and position {pos.shape} must match and be non-empty')
+        raise ValueError(f'target {tgt.shape} and position {pos.shape} must match, non-empty')
     return float(np.max(np.abs(tgt - pos)))
 
 

@@ -29,6 +29,8 @@ __all__ = [
     'AssistanceTracker',
     'BoxStats',
     'FloatArray',
+    'INDIVIDUATION_RATIO_LIMIT',
+    'PositionError',
     'SUCCESS_WINDOW',
     'SuccessRateWindow',
     'TrackingAccumulator',

@@ -67,6 +67,8 @@ class JointSpec:
         flexion_sign: +1 if flexion is the positive direction, -1 otherwise.
         peak_effort: short-time peak rating of the actuator, N*m | N (information only;
             the driver clips at ``effort_limit``). NaN when not given.
+        torque_constant: effort per motor current, N*m/A | N/A (RobotState.motor_current =
+            effort / torque_constant); NaN where the robot reports no current.
     """
 
     name: str
@@ -77,6 +79,7 @@ class JointSpec:
     velocity_limit: float
     flexion_sign: float = 1.0
     peak_effort: float = math.nan
+    torque_constant: float = math.nan
 
     def __post_init__(self) -> None:
         if self.kind not in ('revolute', 'prismatic'):
@@ -180,8 +183,9 @@ def _deg(x: float) -> float:
 
 
 def _rehabroby_joint(name: str, lo: float, hi: float, tau: float, vel_deg: float,
-                     sign: float = 1.0) -> JointSpec:
-    return JointSpec(name, 'revolute', _deg(lo), _deg(hi), tau, _deg(vel_deg), sign)
+                     k_tr: float, sign: float = 1.0) -> JointSpec:
+    return JointSpec(name, 'revolute', _deg(lo), _deg(hi), tau, _deg(vel_deg), sign,
+                     torque_constant=k_tr)
 
 
 def _build() -> dict[str, RobotSpec]:
@@ -208,12 +212,12 @@ def _build() -> dict[str, RobotSpec]:
         RobotSpec(
             name='rehabroby',
             joints=(
-                _rehabroby_joint('shoulder_abduction', -135, 45, 34.9, 332.28),
-                _rehabroby_joint('shoulder_flexion', -135, 45, 23.35, 447.6),
-                _rehabroby_joint('shoulder_rotation', -90, 90, 90.44, 78.16),
-                _rehabroby_joint('elbow', -90, 30, 34.9, 332.28, -1.0),
-                _rehabroby_joint('forearm', -90, 90, 53.4, 72.44),
-                _rehabroby_joint('wrist', -50, 79, 8.5, 483.0),
+                _rehabroby_joint('shoulder_abduction', -135, 45, 34.9, 332.28, 3.96),
+                _rehabroby_joint('shoulder_flexion', -135, 45, 23.35, 447.6, 2.77),
+                _rehabroby_joint('shoulder_rotation', -90, 90, 90.44, 78.16, 16.0664),
+                _rehabroby_joint('elbow', -90, 30, 34.9, 332.28, 1.98, -1.0),
+                _rehabroby_joint('forearm', -90, 90, 53.4, 72.44, 16.7120),
+                _rehabroby_joint('wrist', -50, 79, 8.5, 483.0, 2.59),
             ),
             control_rate=500.0,
             physics_dt=0.001,
@@ -271,12 +275,13 @@ def _build() -> dict[str, RobotSpec]:
         RobotSpec(
             name='parallel4',
             joints=tuple(
-                # Stroke 309 mm; velocity limit not given: 0.5 m/s.
-                JointSpec(f'actuator{i}', 'prismatic', 0.0, 0.309, 51.2, 0.5, 1.0, 156.0)
+                # Stroke 309 mm; velocity limit not given: 0.5 m/s. Physics at 1 ms (one
+                # step per tick: the end-effector model is soft, kinematics run per step).
+                JointSpec(f'actuator{i}', 'prismatic', 0.0, 0.309, 51.2, 0.5, 1.0, 156.0, 11.0)
                 for i in range(1, 5)
             ),
             control_rate=1000.0,
-            physics_dt=0.0005,
+            physics_dt=0.001,
             model_file=m / 'parallel4.xml',
             task_names=('x', 'y', 'z', 'yaw'),
             sensor_names=('ee_fx', 'ee_fy', 'ee_fz', 'ee_tz'),

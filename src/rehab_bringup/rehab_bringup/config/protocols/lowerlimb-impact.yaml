@@ -1,0 +1,59 @@
+id: lowerlimb-impact
+title: Impact at the foot while the exoskeleton holds a fixed posture, low / medium / high
+seed:
+  document: '004'
+  section: '4.5'
+  shows: the impact saturates the joints but the robot returns to the posture (0.703, 0.097, 0.0 rad)
+  published: 'Fig. 6: torque limits reached within a short time, posture recovered in each mode'
+robot: lowerlimb
+mode: passive
+controller:
+  name: exp_impedance
+  gains: {kd: [5.0, 4.0, 2.0], effort_limit: [50.0, 20.0, 10.0]}
+  design: {exp_gains: {slope: [100.0, 100.0, 100.0], max_error: [0.05, 0.05, 0.05],
+                       max_torque: [50.0, 20.0, 10.0]}}
+trajectory:
+  exercise: lowerlimb_posture
+patient:
+  profile: relaxed          # no subject in the exoskeleton
+  subjects: 1
+  seed: 0
+sim:
+  # A short hard blow at the foot, mapped to the three joints (N*m): enough to exceed the
+  # knee and ankle torque limits.
+  disturbance:
+    - {type: impulse, joint: hip, magnitude: 60.0, start: 1.0, duration: 0.05}
+    - {type: impulse, joint: knee, magnitude: 40.0, start: 1.0, duration: 0.05}
+    - {type: impulse, joint: ankle, magnitude: 25.0, start: 1.0, duration: 0.05}
+trials:
+  duration: 5.0
+  settle: 0.0
+  conditions:
+    - name: low
+      vars: {level: 1}
+      set:
+        controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07],
+                                      max_torque: [50.0, 20.0, 10.0]}
+    - name: medium
+      vars: {level: 2}
+    - name: high
+      vars: {level: 3}
+      set:
+        controller.design.exp_gains: {slope: [300.0, 300.0, 300.0],
+                                      max_error: [0.03, 0.03, 0.03],
+                                      max_torque: [50.0, 20.0, 10.0]}
+expect:
+  - check: effort_max.ankle >= 0.95 * 10
+    for_each: level
+    why: the impact drives the ankle to its 10 N*m torque limit
+  - check: final_error.hip < 0.02
+    for_each: level
+    why: the hip returns to its posture after the impact
+  - check: final_error.knee < 0.02
+    for_each: level
+    why: the knee returns to its posture after the impact
+  - check: final_error.ankle < 0.02
+    for_each: level
+    why: the ankle returns to its posture after the impact
+short:
+  trials.duration: 4.0

@@ -1,0 +1,165 @@
+"""The node graph of a session, as data (ROS-free).
+
+:func:`trial_graph` returns the node list of one protocol trial, :func:`robot_graph` the
+default graph of a robot (what ``launch/<robot>.launch.py`` starts). Each entry names the
+package, the executable (``ros2 run <package> <executable>``), the node name and its
+parameters; the session runner starts exactly these processes and the launch files are
+checked against the same lists by a test.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from rehab_bringup.core.protocol import MODE_NAMES, RobotConfig, TrialPlan
+
+__all__ = ['NODE_ROLES', 'NodeSpec', 'flatten_params', 'robot_graph', 'trial_graph']
+
+#: role -> (package, executable, default node name); the start order of a session.
+NODE_ROLES: dict[str, tuple[str, str, str]] = {
+    'recorder': ('rehab_metrics', 'recorder_node', 'recorder'),
+    'sim': ('rehab_sim', 'sim_node', 'sim'),
+    'supervisor': ('rehab_control', 'supervisor_node', 'supervisor'),
+    'trajectory': ('rehab_control', 'trajectory_node', 'trajectory'),
+    'controller': ('rehab_control', 'controller_node', 'controller'),
+    'metrics': ('rehab_metrics', 'metrics_node', 'metrics'),
+}
+
+#: Topics a session records (relative names, so they follow the station namespace).
+RECORDED_TOPICS = ('robot_state', 'target', 'effort_command', 'supervisor/state',
+                   'controller/status', 'metrics', 'notes', 'note_result', 'disturbance',
+                   'interaction_wrench', 'joint_states')
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process of the graph."""
+
+    role: str
+    package: str
+    executable: str
+    name: str
+    parameters: Mapping[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {'role': self.role, 'package': self.package, 'executable': self.executable,
+                'name': self.name, 'parameters': dict(self.parameters)}
+
+
+def flatten_params(prefix: str, value: Any, out: dict[str, Any]) -> None:
+    """Nested mappings -> dotted ROS parameter names (``gains.kp``).
+
+    Lists of lists (way-point tables) are flattened row-major: ROS parameters hold only flat
+    arrays; the node reshapes them by its joint count.
+    """
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            flatten_params(f'{prefix}.{k}' if prefix else str(k), v, out)
+        return
+    if isinstance(value, (list, tuple)):
+        if value and all(isinstance(v, Mapping) for v in value):
+            import yaml
+            out[prefix] = yaml.safe_dump([dict(v) for v in value], default_flow_style=True,
+                                         width=10_000).strip()
+            return
+        if value and all(isinstance(v, (list, tuple)) for v in value):
+            value = [float(x) for row in value for x in row]
+        elif value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for v in value) and any(isinstance(v, float) for v in value):
+            value = [float(v) for v in value]
+        elif value and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                           for v in value):
+            value = [float(v) for v in value]
+        out[prefix] = list(value)
+        return
+    out[prefix] = value
+
+
+def _spec(role: str, params: Mapping[str, Any]) -> NodeSpec:
+    package, executable, name = NODE_ROLES[role]
+    return NodeSpec(role, package, executable, name, params)
+
+
+def _common(lockstep: bool) -> dict[str, Any]:
+    return {'use_sim_time': bool(lockstep)}
+
+
+def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
+                session_id: str = '', protocol_id: str = '',
+                robot_config: RobotConfig | None = None) -> list[NodeSpec]:
+    """Every node of one trial with its parameters, in start order.
+
+    ``bag_dir`` empty leaves the recorder out (dry runs, tests of the graph alone).
+    """
+    cfg = trial.config
+    robot = str(cfg['robot'])
+    base = _common(lockstep)
+    # The simulator is the clock's source: it never runs on sim time itself.
+    sim: dict[str, Any] = {'use_sim_time': False, 'robot': robot,
+                           'patient': cfg['patient']['profile'],
+                           'patient_seed': int(trial.patient_seed),
+                           'mode': 'lockstep' if lockstep else 'realtime'}
+    flatten_params('', cfg.get('sim') or {}, sim)
+    traj: dict[str, Any] = {**base, 'robot': robot, 'kind': cfg['trajectory']['kind'],
+                            'trial': int(trial.index)}
+    flatten_params('', cfg['trajectory'].get('params') or {}, traj)
+    ctrl: dict[str, Any] = {**base, 'robot': robot, 'controller': cfg['controller']['name']}
+    flatten_params('gains', cfg['controller'].get('gains') or {}, ctrl)
+    flatten_params('modes', cfg['controller'].get('modes') or {}, ctrl)
+    flatten_params('', cfg['controller'].get('params') or {}, ctrl)
+    sup: dict[str, Any] = {**base, 'robot': robot, 'mode': int(MODE_NAMES[str(cfg['mode'])])}
+    if robot_config is not None:
+        sup['position_margin'] = float(robot_config.limits_margin)
+    flatten_params('', cfg.get('supervisor') or {}, sup)
+    met: dict[str, Any] = {**base, 'robot': robot}
+    flatten_params('', cfg.get('metrics') or {}, met)
+    nodes: list[NodeSpec] = []
+    if bag_dir:
+        rec: dict[str, Any] = {
+            **base, 'output': bag_dir, 'topics': list(RECORDED_TOPICS), 'robot': robot,
+            'protocol': protocol_id, 'mode': str(cfg['mode']), 'subject_id': trial.subject,
+            'parameters': json.dumps({
+                'session_id': session_id, 'trial': int(trial.index),
+                'condition': trial.condition, 'vars': dict(trial.variables),
+                'repetition': int(trial.repetition), 'patient': cfg['patient']['profile'],
+                'patient_seed': int(trial.patient_seed),
+                'controller': cfg['controller']['name']}, sort_keys=True)}
+        flatten_params('', cfg.get('recorder') or {}, rec)
+        nodes.append(_spec('recorder', rec))
+    nodes += [_spec('sim', sim), _spec('supervisor', sup), _spec('trajectory', traj),
+              _spec('controller', ctrl), _spec('metrics', met)]
+    return [NodeSpec(n.role, n.package, n.executable, n.name, _drop_empty(n.parameters))
+            for n in nodes]
+
+
+def _drop_empty(params: Mapping[str, Any]) -> dict[str, Any]:
+    # An empty list has no ROS type; leaving it out keeps the node's own (empty) default.
+    return {k: v for k, v in params.items() if not (isinstance(v, list) and not v)}
+
+
+def robot_graph(robot: str, robots: Mapping[str, RobotConfig], *, lockstep: bool = True,
+                patient: str = 'moderate') -> list[NodeSpec]:
+    """Default graph of one robot for ``launch/<robot>.launch.py``: sim (virtual patient),
+    supervisor, a holding trajectory, the robot's default controller, metrics, recorder.
+
+    A lab with the real robot replaces ``sim`` by its driver (docs/driver_contract.md).
+    """
+    rc = robots[robot]
+    base = _common(lockstep)
+    ctrl: dict[str, Any] = {**base, 'robot': robot, 'controller': rc.default_controller}
+    flatten_params('gains', dict(rc.gains), ctrl)
+    nodes = [
+        _spec('recorder', {**base, 'output': f'bags/{robot}', 'topics': list(RECORDED_TOPICS),
+                           'robot': robot}),
+        _spec('sim', {'use_sim_time': False, 'robot': robot, 'patient': patient, 'patient_seed': 0,
+                      'mode': 'lockstep' if lockstep else 'realtime'}),
+        _spec('supervisor', {**base, 'robot': robot, 'position_margin': rc.limits_margin}),
+        _spec('trajectory', {**base, 'robot': robot, 'kind': 'hold'}),
+        _spec('controller', ctrl),
+        _spec('metrics', {**base, 'robot': robot}),
+    ]
+    return [NodeSpec(n.role, n.package, n.executable, n.name, _drop_empty(n.parameters))
+            for n in nodes]

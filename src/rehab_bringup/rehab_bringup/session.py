@@ -1,0 +1,660 @@
+"""``rehab-session``: run a therapy protocol on the multi-process ROS graph.
+
+For every trial (condition x subject x repetition) it starts the graph (one process per
+node, on its own ROS domain, lock-step by default), drives the supervisor through the
+session, waits (bounded) for the end of the exercise, collects the metrics summary and
+stops every node. The session folder ``<out>/<UTC timestamp>-<protocol>/`` then holds
+``bag/<trial>/`` (one rosbag2 MCAP directory per trial), ``metrics.json``, ``report.html``,
+``config.yaml`` (the exact configuration used), ``verdicts.json`` and ``logs/``; its path is
+the last line printed. Exit status: 0 all verdicts pass, 1 a verdict failed or a trial did
+not run, 2 bad configuration or arguments, 130 interrupted (Ctrl-C / SIGTERM).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import json
+import math
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any, TextIO
+
+import yaml
+
+from rehab_bringup.core import assertions
+from rehab_bringup.core.graph import NodeSpec, trial_graph
+from rehab_bringup.core.protocol import (
+    MODE_NAMES,
+    Protocol,
+    TrialPlan,
+    list_protocols,
+    load_protocol,
+)
+from rehab_bringup.core.results import trial_metrics
+from rehab_bringup.errors import ConfigError, SessionAborted, SessionError
+
+STATE_NAMES = {0: 'IDLE', 1: 'INITIALIZING', 2: 'READY', 3: 'RUNNING', 4: 'ASSISTING',
+               5: 'PAUSED', 6: 'ESTOP', 7: 'DONE', 8: 'FAULT'}
+STATE_READY, STATE_RUNNING, STATE_ASSISTING, STATE_ESTOP, STATE_DONE, STATE_FAULT = (
+    2, 3, 4, 6, 7, 8)
+
+STARTUP_TIMEOUT = 90.0      # s: every node up, discovered and its services listed
+READY_TIMEOUT = 60.0        # s: supervisor READY once the robot state flows
+CALL_TIMEOUT = 15.0         # s: one service answer
+CLOCK_STALL_TIMEOUT = 30.0  # s of wall time without the sim clock advancing
+
+
+# ------------------------------------------------------------------------------------------
+# Progress
+# ------------------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line text progress bar on stderr (one line per 10 % when not a terminal)."""
+
+    def __init__(self, stream: TextIO = sys.stderr, enabled: bool = True) -> None:
+        self.stream = stream
+        self.enabled = enabled
+        self.tty = stream.isatty()
+        self._last_step = -1
+        self._last_len = 0
+
+    def update(self, trial: int, total: int, label: str, frac: float, sim: float,
+               duration: float, wall: float) -> None:
+        if not self.enabled:
+            return
+        frac = min(max(frac, 0.0), 1.0)
+        overall = (trial + frac) / max(total, 1)
+        width = 24
+        filled = int(round(overall * width))
+        bar = '#' * filled + '-' * (width - filled)
+        text = (f'[{bar}] {overall * 100:5.1f}%  trial {trial + 1}/{total} {label}  '
+                f'sim {sim:6.1f}/{duration:.1f} s  wall {wall:5.1f} s')
+        if self.tty:
+            pad = max(0, self._last_len - len(text))
+            self.stream.write('\r' + text + ' ' * pad)
+            self._last_len = len(text)
+            self.stream.flush()
+        else:
+            step = int(overall * 10)
+            if step != self._last_step:
+                self._last_step = step
+                self.stream.write(text + '\n')
+                self.stream.flush()
+
+    def message(self, text: str) -> None:
+        if self.tty and self._last_len:
+            self.stream.write('\r' + ' ' * self._last_len + '\r')
+            self._last_len = 0
+        self.stream.write(text + '\n')
+        self.stream.flush()
+
+    def done(self) -> None:
+        if self.tty and self._last_len:
+            self.stream.write('\n')
+            self._last_len = 0
+            self.stream.flush()
+
+
+# ------------------------------------------------------------------------------------------
+# Helpers
+# ------------------------------------------------------------------------------------------
+
+def flatten_metrics(data: Any, prefix: str = '', out: dict[str, float] | None = None
+                    ) -> dict[str, float]:
+    """Nested summary JSON -> ``{'a.b': number}`` (numeric leaves only; bools as 0/1)."""
+    out = {} if out is None else out
+    if isinstance(data, Mapping):
+        for k, v in data.items():
+            if str(k).startswith('_'):
+                continue
+            flatten_metrics(v, f'{prefix}.{k}' if prefix else str(k), out)
+    elif isinstance(data, bool):
+        out[prefix] = float(data)
+    elif isinstance(data, (int, float)):
+        out[prefix] = float(data)
+    return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def _utc_stamp() -> str:
+    return dt.datetime.now(dt.timezone.utc).strftime('%Y%m%dT%H%M%SZ')
+
+
+# ------------------------------------------------------------------------------------------
+# One trial
+# ------------------------------------------------------------------------------------------
+
+class Runner:
+    """Runs the trials of one protocol in one session folder."""
+
+    def __init__(self, protocol: Protocol, session_dir: Path, *, domain_id: int,
+                 namespace: str, lockstep: bool, progress: Progress) -> None:
+        self.protocol = protocol
+        self.dir = session_dir
+        self.domain_id = domain_id
+        self.namespace = namespace
+        self.lockstep = lockstep
+        self.progress = progress
+        self.session_id = session_dir.name
+        self.client: Any = None
+        self.group: Any = None
+        self.results: list[dict[str, Any]] = []
+
+    # -- life cycle -------------------------------------------------------------------------
+    def open(self) -> None:
+        from rehab_bringup.client import GraphClient
+
+        self.client = GraphClient(self.domain_id, self.namespace)
+
+    def close(self) -> None:
+        if self.group is not None:
+            self.group.stop()
+            self.group = None
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+
+    def graph(self, trial: TrialPlan) -> list[NodeSpec]:
+        return trial_graph(trial, lockstep=self.lockstep,
+                           bag_dir=str(self.dir / 'bag' / trial.label),
+                           session_id=self.session_id, protocol_id=self.protocol.id,
+                           robot_config=self.protocol.robot)
+
+    def run_all(self) -> None:
+        for trial in self.protocol.trials:
+            self.results.append(self.run_trial(trial))
+
+    def _check_alive(self) -> None:
+        dead = self.group.dead() if self.group is not None else []
+        if dead:
+            p = dead[0]
+            raise SessionError(f'node {p.name} ({p.spec.package} {p.spec.executable}) exited '
+                               f'with code {p.popen.returncode}; log {p.log_path}:\n'
+                               f'{p.tail(15)}')
+
+    def run_trial(self, trial: TrialPlan) -> dict[str, Any]:
+        from rehab_bringup.process import ProcessGroup
+
+        t0 = time.monotonic()
+        result: dict[str, Any] = {
+            'index': trial.index, 'label': trial.label, 'condition': trial.condition,
+            'vars': dict(trial.variables), 'subject': trial.subject,
+            'patient_seed': trial.patient_seed, 'repetition': trial.repetition,
+            'bag': str(Path('bag') / trial.label), 'status': 'running', 'metrics': {},
+        }
+        specs = self.graph(trial)
+        self.group = ProcessGroup(self.domain_id, self.dir / 'logs' / trial.label,
+                                  str(self.dir), self.namespace)
+        try:
+            for spec in specs:
+                self.group.start(spec)
+            summary, watch = self._drive(trial, specs, t0)
+            result['summary'] = summary
+            metrics = trial_metrics(summary)
+            metrics.setdefault('assistance_count', float(watch.assistance_count))
+            for k, v in watch.controller_parameters.items():
+                metrics[f'controller.{k}'] = v
+            metrics['runner.sim_time'] = float(watch.elapsed)
+            metrics['runner.assistance_count'] = float(watch.assistance_count)
+            result['metrics'] = metrics
+            result['status'] = 'done'
+            result['end_reason'] = watch.end_reason
+            result['sim_time'] = watch.elapsed
+        except SessionError as exc:
+            result['status'] = 'failed'
+            result['error'] = str(exc)
+            self.progress.message(f'trial {trial.label} failed: {exc}')
+        except KeyboardInterrupt:
+            result['status'] = 'aborted'
+            self._abort()
+            result['wall_time'] = time.monotonic() - t0
+            self.results.append(result)
+            raise SessionAborted('interrupted') from None
+        finally:
+            if self.group is not None:
+                codes = self.group.stop()
+                result['exit_codes'] = codes
+                self.group = None
+        result['wall_time'] = time.monotonic() - t0
+        return result
+
+    def _abort(self) -> None:
+        """Ctrl-C: e-stop the supervisor, close the bag, then the caller reaps the nodes."""
+        from std_srvs.srv import Trigger
+
+        self.progress.message('interrupted: e-stop, closing the bag, stopping the nodes')
+        if self.client is None:
+            return
+        for node, suffix in (('supervisor', 'estop'), ('recorder', 'stop')):
+            try:
+                name = self.client.find_service(node, suffix)
+                if name:
+                    self.client.call(Trigger, name, timeout=3.0)
+            except (TimeoutError, Exception) as exc:  # noqa: BLE001 - best effort on abort
+                self.progress.message(f'  {node} {suffix}: {exc}')
+
+    def _drive(self, trial: TrialPlan, specs: Sequence[NodeSpec], t0: float
+               ) -> tuple[dict[str, Any], Any]:
+        from std_srvs.srv import Trigger
+
+        from rehab_interfaces.srv import StartSession
+
+        c = self.client
+        check = self._check_alive
+        c.reset_watch(use_clock=self.lockstep)
+        names = {s.name for s in specs}
+        try:
+            c.spin_until(lambda: names <= c.node_names(), STARTUP_TIMEOUT,
+                         f'nodes {sorted(names)} to appear', check)
+            start_srv = c.wait_service('supervisor', 'start_session', STARTUP_TIMEOUT, check)
+            summary_srv = c.wait_service('metrics', 'summary', STARTUP_TIMEOUT, check)
+            stop_srv = c.find_service('supervisor', 'stop_session')
+            if 'recorder' in names:
+                rec_ns = c.namespace or '/'
+                c.spin_until(lambda: any(
+                    i.node_name == 'recorder' and i.node_namespace == rec_ns
+                    for i in c.node.get_subscriptions_info_by_topic(c.resolve('robot_state'))),
+                    STARTUP_TIMEOUT, 'the recorder to subscribe to robot_state', check)
+            c.spin_until(lambda: c.watch.supervisor_state in (STATE_READY, STATE_DONE)
+                         or c.watch.supervisor_state == 0 and c.watch.robot_ticks > 0,
+                         READY_TIMEOUT, 'the supervisor to be READY', check)
+            req = StartSession.Request()
+            req.session_id = self.session_id
+            req.protocol = self.protocol.id
+            req.subject_id = trial.subject
+            req.mode = int(MODE_NAMES[str(trial.config['mode'])])
+            req.trial = int(trial.index)
+            deadline = time.monotonic() + READY_TIMEOUT
+            while True:  # the supervisor may still be initialising: retry until READY
+                res = c.call(StartSession, start_srv, req, CALL_TIMEOUT, check)
+                if res.success:
+                    break
+                if time.monotonic() > deadline:
+                    raise SessionError(f'supervisor refused start_session: {res.message}')
+                end = time.monotonic() + 0.5
+                while time.monotonic() < end:
+                    c.spin_once(0.05)
+            c.watch.start_sim_time = c.watch.sim_time
+            self._wait_end(trial, t0)
+            if stop_srv:
+                try:
+                    c.call(Trigger, stop_srv, timeout=CALL_TIMEOUT, check=check)
+                except TimeoutError as exc:
+                    self.progress.message(f'  stop_session: {exc}')
+            summary = c.summary(summary_srv, timeout=CALL_TIMEOUT * 2)
+            rec_stop = c.find_service('recorder', 'stop')
+            if rec_stop:
+                try:
+                    c.call(Trigger, rec_stop, timeout=CALL_TIMEOUT, check=check)
+                except TimeoutError as exc:
+                    self.progress.message(f'  recorder stop: {exc}')
+        except TimeoutError as exc:
+            raise SessionError(f'{exc}{self._log_hint()}') from exc
+        return summary, c.watch
+
+    def _log_hint(self) -> str:
+        if self.group is None:
+            return ''
+        return f' (node logs in {self.group.log_dir})'
+
+    def _wait_end(self, trial: TrialPlan, t0: float) -> None:
+        c = self.client
+        w = c.watch
+        duration = trial.duration
+        settle = float(trial.config['trials']['settle'])
+        factor = float(trial.config['trials']['timeout_factor'])
+        wall_limit = 60.0 + duration * factor
+        started = time.monotonic()
+        last_sim = w.sim_time
+        last_move = time.monotonic()
+        total = len(self.protocol.trials)
+        while True:
+            self._check_alive()
+            c.spin_once(0.05)
+            if math.isnan(w.start_sim_time) and not math.isnan(w.sim_time):
+                w.start_sim_time = w.sim_time
+            now = time.monotonic()
+            if w.sim_time != last_sim:
+                last_sim = w.sim_time
+                last_move = now
+            elapsed = w.elapsed
+            frac = max(elapsed / duration if duration > 0 else 0.0,
+                       w.progress if w.target_active_seen else 0.0)
+            self.progress.update(trial.index, total, f'{trial.condition} {trial.subject}',
+                                 frac, elapsed, duration, now - t0)
+            state = w.supervisor_state
+            if state in (STATE_ESTOP, STATE_FAULT) and STATE_RUNNING in w.states_seen:
+                raise SessionError(f'supervisor went to {STATE_NAMES[state]}: '
+                                   f'{w.supervisor_reason}')
+            if state == STATE_DONE and STATE_RUNNING in w.states_seen:
+                w.end_reason = 'supervisor DONE'
+                return
+            if w.target_active_seen and not w.target_active and w.progress >= 0.999:
+                w.end_reason = 'target inactive, progress 1'
+                return
+            if elapsed >= duration + settle:
+                w.end_reason = 'sim time reached the trial duration'
+                return
+            if now - started > wall_limit:
+                raise SessionError(f'trial did not end within {wall_limit:.0f} s of wall time '
+                                   f'(sim time {elapsed:.1f} of {duration:.1f} s)')
+            if now - last_move > CLOCK_STALL_TIMEOUT:
+                raise SessionError(f'the sim clock has not advanced for {CLOCK_STALL_TIMEOUT:.0f}'
+                                   f' s (sim time {elapsed:.1f} s): is the lock-step loop stuck?')
+
+
+# ------------------------------------------------------------------------------------------
+# Session outputs
+# ------------------------------------------------------------------------------------------
+
+def evaluate_verdicts(protocol: Protocol, results: Sequence[Mapping[str, Any]]
+                      ) -> list[assertions.Verdict]:
+    trials = [assertions.TrialResult(str(r['condition']), dict(r.get('vars') or {}),
+                                     str(r['subject']), int(r['repetition']),
+                                     dict(r.get('metrics') or {}))
+              for r in results if r.get('status') == 'done']
+    verdicts: list[assertions.Verdict] = []
+    for exp in protocol.expectations:
+        verdicts += assertions.evaluate(exp.assertion, trials, protocol.constants,
+                                        exp.for_each)
+    not_run = [r['label'] for r in results if r.get('status') != 'done']
+    missing = len(protocol.trials) - len(results)
+    if not_run or missing:
+        verdicts.append(assertions.Verdict(
+            'every trial ran to its end', f'{len(protocol.trials)} trials done',
+            len(protocol.trials) - len(not_run) - missing, False,
+            f'not done: {", ".join(not_run)}' + (f'; {missing} not started' if missing else '')))
+    return verdicts
+
+
+def write_config(path: Path, protocol: Protocol, args: argparse.Namespace, domain_id: int,
+                 graph0: Sequence[NodeSpec]) -> None:
+    doc = {
+        'protocol': protocol.id,
+        'source': protocol.path,
+        'short': protocol.short,
+        'command': ' '.join(sys.argv),
+        'options': {'realtime': bool(args.realtime), 'domain_id': domain_id,
+                    'namespace': args.namespace or '', 'subjects': args.subjects,
+                    'patient': args.patient},
+        'configuration': _jsonable(dict(protocol.data)),
+        'trials': [{'index': t.index, 'label': t.label, 'condition': t.condition,
+                    'vars': dict(t.variables), 'subject': t.subject,
+                    'patient_seed': t.patient_seed, 'repetition': t.repetition,
+                    'overrides': dict(c.overrides)}
+                   for t in protocol.trials
+                   for c in protocol.conditions if c.name == t.condition],
+        'graph': [n.as_dict() for n in graph0],
+    }
+    path.write_text(yaml.safe_dump(_jsonable(doc), sort_keys=False, width=100))
+
+
+def write_report(session_dir: Path) -> str:
+    """report.html through rehab_metrics' report function; a minimal page if it is missing."""
+    try:
+        from rehab_metrics import report as rm_report  # type: ignore[attr-defined]
+    except ImportError:
+        rm_report = None
+    if rm_report is not None:
+        for fn_name in ('write_report', 'write_session_report', 'render_session'):
+            fn = getattr(rm_report, fn_name, None)
+            if callable(fn):
+                fn(session_dir)
+                return 'rehab_metrics.report.' + fn_name
+    exe = Path(sys.executable).parent / 'rehab-report'
+    if exe.is_file():
+        proc = subprocess.run([str(exe), str(session_dir)], capture_output=True, text=True,
+                              timeout=300, check=False)
+        if proc.returncode == 0 and (session_dir / 'report.html').is_file():
+            return 'rehab-report'
+    _fallback_report(session_dir)
+    return 'fallback (rehab_metrics report unavailable)'
+
+
+def _fallback_report(session_dir: Path) -> None:
+    import html
+
+    verdicts = json.loads((session_dir / 'verdicts.json').read_text())
+    metrics = json.loads((session_dir / 'metrics.json').read_text())
+    rows = ''.join(
+        f'<tr><td>{html.escape(v["assertion"])}</td>'
+        f'<td>{html.escape(str(v["expected"]))}</td><td>{html.escape(str(v["value"]))}</td>'
+        f'<td>{"pass" if v["passed"] else "FAIL"}</td></tr>' for v in verdicts)
+    trials = ''.join(f'<tr><td>{html.escape(t["label"])}</td><td>{t["status"]}</td>'
+                     f'<td><pre>{html.escape(json.dumps(t.get("metrics", {}), indent=1))}</pre>'
+                     f'</td></tr>' for t in metrics['trials'])
+    (session_dir / 'report.html').write_text(
+        f'<!doctype html><html><head><meta charset="utf-8"><title>{metrics["protocol"]}</title>'
+        f'</head><body><h1>{html.escape(metrics["protocol"])}</h1><h2>Verdicts</h2><table '
+        f'border=1><tr><th>assertion</th><th>expected</th><th>value</th><th></th></tr>{rows}'
+        f'</table><h2>Trials</h2><table border=1>{trials}</table></body></html>')
+
+
+def write_outputs(session_dir: Path, protocol: Protocol, results: Sequence[Mapping[str, Any]],
+                  wall: float, aborted: bool) -> tuple[list[assertions.Verdict], str]:
+    verdicts = evaluate_verdicts(protocol, results)
+    metrics_doc = {
+        'protocol': protocol.id, 'title': protocol.title, 'seed': protocol.seed,
+        'short': protocol.short, 'aborted': aborted, 'wall_time': wall,
+        'trials': [_jsonable(dict(r)) for r in results],
+    }
+    (session_dir / 'metrics.json').write_text(json.dumps(_jsonable(metrics_doc), indent=2))
+    (session_dir / 'verdicts.json').write_text(
+        json.dumps([v.to_json() for v in verdicts], indent=2))
+    try:
+        how = write_report(session_dir)
+    except Exception as exc:  # noqa: BLE001 - a report problem must not lose the session
+        _fallback_report(session_dir)
+        how = f'fallback ({exc})'
+    return verdicts, how
+
+
+# ------------------------------------------------------------------------------------------
+# Command line
+# ------------------------------------------------------------------------------------------
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog='rehab-session',
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            'Run a therapy protocol (a session preset of config/protocols/) on the ROS 2 '
+            'graph: simulator with a virtual patient, supervisor, trajectory, controller, '
+            'metrics and recorder, each its own process.'),
+        epilog=(
+            'Units: durations in seconds of session (sim) time, angles in rad, efforts in '
+            'N*m or N (see docs/protocols.md).\n'
+            'Outputs: <out>/<UTC timestamp>-<protocol>/ with bag/, metrics.json, report.html,\n'
+            'config.yaml, verdicts.json and logs/; its path is the last line printed.\n'
+            'Exit status: 0 all verdicts pass, 1 a verdict failed, 2 bad configuration,\n'
+            '130 interrupted (Ctrl-C e-stops the robot, closes the bag and stops every node).\n'
+            'Examples:\n'
+            '  rehab-session --list\n'
+            '  rehab-session elbow-follow --short\n'
+            '  rehab-session elbow-metrics --subjects 3 --dry-run\n'
+            '  rehab-session finger-game --domain-id 42 --namespace /station2'))
+    p.add_argument('protocol', nargs='?', help='protocol id (see --list) or a path to a '
+                   'protocol YAML file')
+    p.add_argument('--list', action='store_true', help='list the protocols, one per line: '
+                   'id, seed section, what it shows')
+    p.add_argument('--dry-run', action='store_true', help='validate and print the plan '
+                   '(trials, nodes, parameters, assertions) without running anything')
+    p.add_argument('--short', action='store_true', help="run the protocol's short (CI) "
+                   'variant: fewer / shorter trials, same assertions')
+    p.add_argument('--realtime', action='store_true', help='pace the simulator on the wall '
+                   'clock (default: lock-step, deterministic and load independent)')
+    p.add_argument('--subjects', type=int, metavar='N', help='number of virtual subjects '
+                   '(overrides patient.subjects)')
+    p.add_argument('--patient', metavar='PROFILE', help='virtual patient profile (overrides '
+                   'patient.profile; see rehab_sim/config/patients)')
+    p.add_argument('--out', metavar='DIR', default='sessions', help='parent directory of the '
+                   'session folder (default: ./sessions)')
+    p.add_argument('--domain-id', type=int, metavar='N', help='ROS_DOMAIN_ID 0..101 for the '
+                   'graph (default: a free one, file-locked)')
+    p.add_argument('--namespace', metavar='NS', default='', help='ROS namespace of the '
+                   'station, e.g. /station2 (topics and services are relative)')
+    p.add_argument('--quiet', action='store_true', help='no progress bar')
+    return p
+
+
+def list_lines() -> list[str]:
+    lines = []
+    for pid in list_protocols():
+        try:
+            proto = load_protocol(pid)
+        except ConfigError as exc:
+            lines.append(f'{pid:24s} INVALID: {exc}')
+            continue
+        seed = proto.seed
+        lines.append(f'{pid:24s} seed {seed.get("document", "?")} '
+                     f'sec. {seed.get("section", "?"):8s} {seed.get("shows", proto.title)}')
+    return lines
+
+
+def plan_text(protocol: Protocol, lockstep: bool) -> str:
+    d = protocol.data
+    out = [f'protocol  {protocol.id}{" (short)" if protocol.short else ""}: {protocol.title}',
+           f'seed      {protocol.seed.get("document")} sec. {protocol.seed.get("section")}: '
+           f'{protocol.seed.get("shows", "")}',
+           f'robot     {d["robot"]} (control rate {protocol.robot.control_rate:g} Hz), mode '
+           f'{d["mode"]}, {"lock-step" if lockstep else "real-time"}',
+           f'controller {d["controller"]["name"]} gains {json.dumps(d["controller"]["gains"])}',
+           f'trajectory {d["trajectory"]["kind"]} {json.dumps(d["trajectory"]["params"])}',
+           f'patient   {d["patient"]["profile"]} x {d["patient"]["subjects"]} subject(s), '
+           f'seed {d["patient"]["seed"]}',
+           f'trials    {len(protocol.trials)} = {len(protocol.conditions)} condition(s) x '
+           f'{d["patient"]["subjects"]} subject(s) x {d["trials"]["repetitions"]} '
+           f'repetition(s), {d["trials"]["duration"]:g} s each '
+           f'({protocol.total_sim_time():g} s of session time)']
+    for c in protocol.conditions:
+        out.append(f'  condition {c.name}: vars {json.dumps(c.variables)} set '
+                   f'{json.dumps(c.overrides)}')
+    out.append('expect')
+    for e in protocol.expectations:
+        fe = f'   (for each {e.for_each})' if e.for_each else ''
+        out.append(f'  {e.assertion.text}{fe}')
+    if protocol.trials:
+        out.append(f'graph of trial {protocol.trials[0].label}:')
+        for n in trial_graph(protocol.trials[0], lockstep=lockstep, bag_dir='<session>/bag/'
+                             + protocol.trials[0].label, robot_config=protocol.robot,
+                             protocol_id=protocol.id):
+            out.append(f'  {n.package} {n.executable} --ros-args -r __node:={n.name}')
+            for k, v in n.parameters.items():
+                out.append(f'      {k}: {json.dumps(v)}')
+    return '\n'.join(out)
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.list:
+        for line in list_lines():
+            print(line)
+        return 0
+    if not args.protocol:
+        build_parser().print_usage(sys.stderr)
+        print('rehab-session: error: give a PROTOCOL (see --list)', file=sys.stderr)
+        return 2
+    if args.domain_id is not None and not 0 <= args.domain_id <= 101:
+        print('rehab-session: error: --domain-id must be in 0..101', file=sys.stderr)
+        return 2
+    if args.subjects is not None and args.subjects < 1:
+        print('rehab-session: error: --subjects must be >= 1', file=sys.stderr)
+        return 2
+    try:
+        protocol = load_protocol(args.protocol, short=args.short, subjects=args.subjects,
+                                 patient=args.patient)
+        from rehab_bringup.validate import validate_node_params
+        validate_node_params(protocol)
+    except ConfigError as exc:
+        print(f'rehab-session: invalid configuration: {exc}', file=sys.stderr)
+        return 2
+    lockstep = not args.realtime
+    if args.dry_run:
+        print(plan_text(protocol, lockstep))
+        return 0
+    return run(protocol, args, lockstep)
+
+
+def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
+    from rehab_bringup.process import DomainLease
+
+    progress = Progress(enabled=not args.quiet)
+    session_dir = Path(args.out).resolve() / f'{_utc_stamp()}-{protocol.id}'
+    n = 1
+    while session_dir.exists():
+        session_dir = session_dir.with_name(f'{_utc_stamp()}-{protocol.id}-{n}')
+        n += 1
+    (session_dir / 'bag').mkdir(parents=True)
+    try:
+        lease = DomainLease(args.domain_id)
+    except RuntimeError as exc:
+        print(f'rehab-session: {exc}', file=sys.stderr)
+        return 2
+    ns = args.namespace.strip()
+    if ns and not ns.startswith('/'):
+        ns = '/' + ns
+    runner = Runner(protocol, session_dir, domain_id=lease.domain_id, namespace=ns,
+                    lockstep=lockstep, progress=progress)
+    write_config(session_dir / 'config.yaml', protocol, args, lease.domain_id,
+                 runner.graph(protocol.trials[0]))
+    progress.message(f'rehab-session: {protocol.id}{" (short)" if protocol.short else ""}: '
+                     f'{len(protocol.trials)} trial(s) on ROS domain {lease.domain_id}'
+                     f'{" namespace " + ns if ns else ""} -> {session_dir}')
+    old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    t0 = time.monotonic()
+    aborted = False
+    try:
+        try:
+            runner.open()
+            runner.run_all()
+        except (SessionAborted, KeyboardInterrupt):
+            aborted = True
+        finally:
+            # Ignore further Ctrl-C while reaping: a second one must not orphan a node.
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            try:
+                runner.close()
+            finally:
+                lease.release()
+        progress.done()
+        verdicts, how = write_outputs(session_dir, protocol, runner.results,
+                                      time.monotonic() - t0, aborted)
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, old_term)
+    wall = time.monotonic() - t0
+    for v in verdicts:
+        mark = 'PASS' if v.passed else 'FAIL'
+        value = v.value if not isinstance(v.value, float) else f'{v.value:.6g}'
+        progress.message(f'  {mark}  {v.assertion}: value {value}, expected {v.expected}'
+                         f'{"  (" + v.detail + ")" if v.detail and not v.passed else ""}')
+    progress.message(f'rehab-session: {len(runner.results)} trial(s) in {wall:.1f} s, '
+                     f'{sum(v.passed for v in verdicts)}/{len(verdicts)} verdicts pass; '
+                     f'report: {how}')
+    print(session_dir, flush=True)
+    if aborted:
+        return 130
+    return 0 if verdicts and all(v.passed for v in verdicts) else 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())

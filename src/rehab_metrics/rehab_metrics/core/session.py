@@ -1,0 +1,840 @@
+"""SessionAnalyzer: every metric of a session from a stream of (topic, time, message) events.
+
+The live ``metrics_node`` and the offline ``rehab-analyze`` feed the same analyzer, so a live
+summary equals the offline one by construction. Messages are duck-typed on the attribute
+names of the rehab_interfaces messages (rclpy messages and rosbags dataclasses both work).
+
+Ordering. Live, the node sees each topic in publication order but topics interleave by
+arrival; a bag interleaves them by the recorder's receive time. So that both give the same
+answer, events are processed in the order of their *header stamps* (ties: supervisor state,
+notes, controller status, target, robot state, then arrival): each event waits in a reorder
+buffer until the newest stamp seen is ``reorder_horizon`` seconds later. An event that comes
+later than that is dropped and counted as ``late``. A message whose stamp is zero uses the
+event time given with it.
+
+Pairing. A robot_state sample at stamp t is paired with the latest target (and controller
+status) stamped at or before t; in lock-step the trajectory answers the state of tick k with
+a target of the same stamp, so the pairing is exact. Only samples whose target is ``active``
+count. ``Target.trial`` changes open a new trial; ``Target.segment`` changes (or the known
+``cycle_period``) delimit movement cycles.
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import heapq
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from rehab_metrics.core.cycles import Cycle, cycle_statistics, segment_by_index, segment_by_period
+from rehab_metrics.core.metrics import (
+    AssistanceTracker,
+    FloatArray,
+    TrackingAccumulator,
+    box_stats,
+)
+from rehab_metrics.core.notes_judge import (
+    JudgeConfig,
+    NoteJudge,
+    NoteOutcome,
+    NoteSpec,
+    lane_of,
+    note_summary,
+)
+from rehab_metrics.errors import MalformedMessageError, MetricInputError
+
+__all__ = [
+    'AnalyzerConfig',
+    'Record',
+    'Scope',
+    'SessionAnalyzer',
+    'classify_topic',
+    'json_safe',
+]
+
+FORMAT = 'rehab-metrics/1'
+RAD2DEG = 180.0 / math.pi
+STATE_ASSISTING = 4   # rehab_interfaces/SessionState.STATE_ASSISTING
+SPACE_JOINT = 0       # rehab_interfaces/Target.SPACE_JOINT
+LINEAR_ROBOTS = ('finger', 'parallel4')
+
+
+class Scope(enum.IntEnum):
+    """Scope of a metrics record; values equal rehab_interfaces/Metrics.SCOPE_*."""
+
+    PERIODIC = 0
+    TRIAL = 1
+    CYCLE = 2
+    NOTE = 3
+    SESSION = 4
+
+
+class Kind(enum.IntEnum):
+    """Known input topics; the value is the tie-break rank at equal stamps."""
+
+    SUPERVISOR = 0
+    NOTES = 1
+    STATUS = 2
+    TARGET = 3
+    ROBOT_STATE = 4
+
+
+_TOPICS = {
+    'robot_state': Kind.ROBOT_STATE,
+    'target': Kind.TARGET,
+    'notes': Kind.NOTES,
+    'supervisor/state': Kind.SUPERVISOR,
+    'controller/status': Kind.STATUS,
+}
+# Topics of a session that the analyzer knows but does not need (outputs it recomputes,
+# tool topics). They are skipped without a notice.
+DERIVED_TOPICS = ('metrics', 'note_result', 'joint_states', 'interaction_wrench',
+                  'effort_command', 'disturbance', '/clock', '/diagnostics', '/rosout',
+                  '/parameter_events', 'session/metadata')
+
+
+def classify_topic(topic: str) -> Kind | None:
+    """Kind of a (possibly namespaced) topic name, None when the analyzer does not use it."""
+    name = topic.strip('/')
+    for suffix, kind in _TOPICS.items():
+        if name == suffix or name.endswith('/' + suffix):
+            return kind
+    return None
+
+
+def is_derived_topic(topic: str) -> bool:
+    name = topic.strip('/')
+    return any(name == d.strip('/') or name.endswith('/' + d.strip('/'))
+               for d in DERIVED_TOPICS)
+
+
+def _p(default: object, description: str, unit: str,
+       rng: tuple[float, float] | None = None) -> Any:
+    meta: dict[str, object] = {'description': description, 'unit': unit}
+    if rng is not None:
+        meta['range'] = rng
+    return field(default=default, metadata=meta)
+
+
+@dataclass(frozen=True)
+class AnalyzerConfig:
+    """How the session stream is cut and which signals feed which metric."""
+
+    reorder_horizon: float = _p(0.5, 'events are processed in stamp order once the newest '
+                                'stamp is this much later', 's', (0.0, 60.0))
+    cycle_period: float = _p(0.0, 'known cycle period; 0 = cut cycles where Target.segment '
+                             'changes', 's', (0.0, 1e6))
+    min_cycle_fraction: float = _p(0.5, 'cycles shorter than this fraction of the median '
+                                   'cycle are dropped from the cycle statistics', '1',
+                                   (0.0, 1.0))
+    series_dt: float = _p(0.02, 'time step of the decimated series kept for plots; 0 = '
+                          'every sample', 's', (0.0, 10.0))
+    force_channels: str = _p('', 'comma-separated force sensor channels for the seed 000 '
+                             'strength and work indices; empty = all', '')
+    finger_joints: tuple[int, ...] = _p((0, 1), 'joint indices of the [index, middle] '
+                                        'fingers for note judging', '', (0, 64))
+    note_time_origin: str = _p('trial_start', "Note.time is seconds since the trial's "
+                               "first active target ('trial_start') or on the stamp clock "
+                               "('clock')", '')
+    torque_source: str = _p('assistance', "cycle torque: controller/status assistance "
+                            "effort ('assistance', robot effort until a status arrives) "
+                            "or robot_state effort ('effort')", '')
+
+    def __post_init__(self) -> None:
+        if self.note_time_origin not in ('trial_start', 'clock'):
+            raise MetricInputError(f"note_time_origin must be 'trial_start' or 'clock', got "
+                                   f'{self.note_time_origin!r}')
+        if self.torque_source not in ('assistance', 'effort'):
+            raise MetricInputError(f"torque_source must be 'assistance' or 'effort', got "
+                                   f'{self.torque_source!r}')
+        if len(self.finger_joints) != 2:
+            raise MetricInputError(f'finger_joints needs 2 joint indices, got '
+                                   f'{self.finger_joints}')
+
+
+@dataclass(frozen=True)
+class Record:
+    """A set of metric values of one scope (a Metrics message, a metrics.json entry)."""
+
+    scope: Scope
+    index: int
+    t: float
+    names: tuple[str, ...]
+    values: tuple[float, ...]
+    units: tuple[str, ...]
+    note: NoteOutcome | None = None
+
+    def as_dict(self) -> dict[str, object]:
+        return {'scope': self.scope.name.lower(), 'index': self.index, 't': self.t,
+                'metrics': dict(zip(self.names, self.values, strict=True)),
+                'units': dict(zip(self.names, self.units, strict=True))}
+
+
+class _Values:
+    """Ordered name -> (value, unit) collection."""
+
+    def __init__(self) -> None:
+        self.items: dict[str, tuple[float, str]] = {}
+
+    def add(self, name: str, value: float, unit: str) -> None:
+        self.items[name] = (float(value), unit)
+
+    def record(self, scope: Scope, index: int, t: float,
+               note: NoteOutcome | None = None) -> Record:
+        names = tuple(self.items)
+        return Record(scope, index, t, names, tuple(v for v, _ in self.items.values()),
+                      tuple(u for _, u in self.items.values()), note)
+
+    def metrics(self) -> dict[str, float]:
+        return {k: v for k, (v, _) in self.items.items()}
+
+    def units(self) -> dict[str, str]:
+        return {k: u for k, (_, u) in self.items.items()}
+
+
+# --- internal, validated events -----------------------------------------------------------
+
+@dataclass(frozen=True)
+class _StateEv:
+    t: float
+    names: tuple[str, ...]
+    robot: str
+    position: FloatArray
+    effort: FloatArray
+    interaction: FloatArray
+    sensors: tuple[tuple[str, float], ...]
+
+
+@dataclass(frozen=True)
+class _TargetEv:
+    t: float
+    names: tuple[str, ...]
+    position: FloatArray
+    active: bool
+    segment: int
+    trial: int
+    joint_space: bool
+
+
+@dataclass(frozen=True)
+class _NotesEv:
+    t: float
+    notes: tuple[tuple[int, float, int, float, float, bool], ...]
+
+
+@dataclass(frozen=True)
+class _SupEv:
+    t: float
+    state: int
+    assistance_count: int
+    assistance_time: float
+    session_id: str
+    protocol: str
+    subject_id: str
+
+
+@dataclass(frozen=True)
+class _StatusEv:
+    t: float
+    names: tuple[str, ...]
+    assistance: FloatArray
+
+
+def _stamp(msg: Any, fallback: float) -> float:
+    try:
+        st = msg.header.stamp
+        t = float(st.sec) + float(st.nanosec) * 1e-9
+    except AttributeError as exc:
+        raise MalformedMessageError(f'no header.stamp ({exc})') from exc
+    return t if t != 0.0 else fallback
+
+
+def _arr(msg: Any, name: str, n: int | None, allow_empty: bool = False) -> FloatArray:
+    try:
+        a = np.asarray(getattr(msg, name), dtype=np.float64).ravel()
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise MalformedMessageError(f'field {name!r} unreadable ({exc})') from exc
+    if allow_empty and a.size == 0:
+        return a
+    if n is not None and a.size != n:
+        raise MalformedMessageError(f'field {name!r} has {a.size} values for {n} names')
+    if not np.all(np.isfinite(a)):
+        raise MalformedMessageError(f'field {name!r} holds NaN or inf')
+    return a
+
+
+def _names(msg: Any, attr: str = 'name') -> tuple[str, ...]:
+    try:
+        return tuple(str(s) for s in getattr(msg, attr))
+    except (AttributeError, TypeError) as exc:
+        raise MalformedMessageError(f'field {attr!r} unreadable ({exc})') from exc
+
+
+def _parse(kind: Kind, msg: Any, fallback: float) -> Any:
+    t = _stamp(msg, fallback)
+    if kind is Kind.ROBOT_STATE:
+        names = _names(msg)
+        if not names:
+            raise MalformedMessageError('robot_state has no joint names')
+        n = len(names)
+        pos = _arr(msg, 'position', n)
+        eff = _arr(msg, 'effort', n, allow_empty=True)
+        inter = _arr(msg, 'interaction', n, allow_empty=True)
+        snames = _names(msg, 'sensor_name')
+        svals = _arr(msg, 'sensor_value', len(snames))
+        return _StateEv(t, names, str(getattr(msg, 'robot', '')), pos,
+                        eff if eff.size else np.zeros(n), inter if inter.size else np.zeros(n),
+                        tuple(zip(snames, (float(v) for v in svals), strict=True)))
+    if kind is Kind.TARGET:
+        names = _names(msg)
+        pos = _arr(msg, 'position', len(names))
+        try:
+            return _TargetEv(t, names, pos, bool(msg.active), int(msg.segment), int(msg.trial),
+                             int(msg.space) == SPACE_JOINT)
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise MalformedMessageError(f'target fields unreadable ({exc})') from exc
+    if kind is Kind.NOTES:
+        notes = []
+        try:
+            for n in msg.notes:
+                vals = (int(n.id), float(n.time), int(n.lane), float(n.target), float(n.hold),
+                        bool(n.blocked))
+                if not all(math.isfinite(v) for v in vals[1:5]) or vals[4] < 0.0:
+                    raise MalformedMessageError(f'note {vals[0]} has a non-finite time, '
+                                                'target or hold (or hold < 0)')
+                lane_of(vals[2])
+                notes.append(vals)
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise MalformedMessageError(f'notes unreadable ({exc})') from exc
+        return _NotesEv(t, tuple(notes))
+    if kind is Kind.SUPERVISOR:
+        try:
+            return _SupEv(t, int(msg.state), int(msg.assistance_count),
+                          float(msg.assistance_time), str(msg.session_id), str(msg.protocol),
+                          str(msg.subject_id))
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise MalformedMessageError(f'supervisor state unreadable ({exc})') from exc
+    names = _names(msg)
+    return _StatusEv(t, names, _arr(msg, 'assistance_effort', len(names), allow_empty=True))
+
+
+# --- per-trial state ----------------------------------------------------------------------
+
+class _Trial:
+    def __init__(self, index: int, t0: float, names: tuple[str, ...],
+                 channels: tuple[str, ...], judge: NoteJudge) -> None:
+        self.index = index
+        self.start = t0
+        self.end = t0
+        self.names = names
+        self.channels = channels
+        self.tracking = TrackingAccumulator(len(names))
+        self.sensor_max = [-math.inf] * len(channels)
+        self.sensor_work = [0.0] * len(channels)
+        self.prev_theta0: float | None = None
+        self.t: list[float] = []
+        self.pos: list[FloatArray] = []
+        self.ref: list[FloatArray] = []
+        self.torque: list[FloatArray] = []
+        self.seg: list[int] = []
+        self.torque_kinds: set[str] = set()
+        self.judge = judge
+        self.notes_seen = False
+        self.cycle_start = 0
+
+
+class SessionAnalyzer:
+    """Streaming analysis of one session.
+
+    ``feed(topic, time_s, msg)`` returns the records completed by that event (cycle, note,
+    trial ends); ``finish()`` flushes and closes everything and returns the last records;
+    ``summary()`` is the JSON-ready dict of the whole session as ``finish`` would leave it,
+    computed on a copy so the live stream is not disturbed; ``snapshot()`` is a PERIODIC
+    record of the open trial (or of the session when no trial is open).
+    """
+
+    def __init__(self, config: AnalyzerConfig | None = None,
+                 judge_config: JudgeConfig | None = None) -> None:
+        self.config = config or AnalyzerConfig()
+        self.judge_config = judge_config or JudgeConfig()
+        self._heap: list[tuple[float, int, int, Any]] = []
+        self._seq = 0
+        self._newest = -math.inf
+        self._released = -math.inf
+        self.received: dict[str, int] = {}
+        self.rejected: dict[str, int] = {}
+        self.reject_examples: list[str] = []
+        self.skipped: dict[str, int] = {}
+        self.late = 0
+        self.untracked = 0
+        self.robot = ''
+        self.names: tuple[str, ...] = ()
+        self.channels: tuple[str, ...] = ()
+        self._target: _TargetEv | None = None
+        self._status: _StatusEv | None = None
+        self._sup: _SupEv | None = None
+        self.assistance = AssistanceTracker()
+        self._trial: _Trial | None = None
+        self._pending_notes: list[_NotesEv] = []
+        self.trials: list[dict[str, Any]] = []
+        self.records: list[Record] = []
+        self.outcomes: list[NoteOutcome] = []
+        self._session: TrackingAccumulator | None = None
+        self._session_sensor_max: list[float] = []
+        self._session_sensor_work: list[float] = []
+        self._session_prev0: float | None = None
+        self._series: dict[str, list[Any]] = {'t': [], 'trial': [], 'position': [],
+                                              'target': [], 'effort': [], 'assistance': [],
+                                              'interaction': []}
+        self._series_next = -math.inf
+        self.first_time = math.nan
+        self.last_time = math.nan
+        self.finished = False
+
+    # --- input ----------------------------------------------------------------------------
+    def feed(self, topic: str, time_s: float, msg: Any) -> list[Record]:
+        """Take one event; ``time_s`` is the receive/log time (s), used for zero stamps."""
+        if self.finished:
+            raise RuntimeError('the analyzer has finished; build a new one for more data')
+        kind = classify_topic(topic)
+        if kind is None:
+            if not is_derived_topic(topic):
+                self.skipped[topic] = self.skipped.get(topic, 0) + 1
+            return []
+        key = kind.name.lower()
+        self.received[key] = self.received.get(key, 0) + 1
+        try:
+            ev = _parse(kind, msg, float(time_s))
+        except (MalformedMessageError, MetricInputError) as exc:
+            self.rejected[key] = self.rejected.get(key, 0) + 1
+            if len(self.reject_examples) < 20:
+                self.reject_examples.append(f'{topic}: {exc}')
+            return []
+        if ev.t < self._released:
+            self.late += 1
+            return []
+        heapq.heappush(self._heap, (ev.t, int(kind), self._seq, ev))
+        self._seq += 1
+        self._newest = max(self._newest, ev.t)
+        return self._release(self._newest - self.config.reorder_horizon)
+
+    def feed_all(self, events: Iterable[tuple[str, float, Any]]) -> list[Record]:
+        out: list[Record] = []
+        for topic, t, msg in events:
+            out += self.feed(topic, t, msg)
+        return out
+
+    def _release(self, upto: float) -> list[Record]:
+        out: list[Record] = []
+        while self._heap and self._heap[0][0] <= upto:
+            t, _, _, ev = heapq.heappop(self._heap)
+            self._released = t
+            out += self._process(ev)
+        return out
+
+    # --- processing -----------------------------------------------------------------------
+    def _process(self, ev: Any) -> list[Record]:
+        if math.isnan(self.first_time):
+            self.first_time = ev.t
+        self.last_time = ev.t
+        if isinstance(ev, _SupEv):
+            self._sup = ev
+            self.assistance.update(ev.t, ev.state == STATE_ASSISTING)
+            return []
+        if isinstance(ev, _TargetEv):
+            self._target = ev
+            return []
+        if isinstance(ev, _StatusEv):
+            self._status = ev
+            return []
+        if isinstance(ev, _NotesEv):
+            self._add_notes(ev)
+            return []
+        return self._sample(ev)
+
+    def _add_notes(self, ev: _NotesEv) -> None:
+        trial = self._trial
+        if trial is None:
+            self._pending_notes.append(ev)
+            return
+        trial.notes_seen = True
+        origin = trial.start if self.config.note_time_origin == 'trial_start' else 0.0
+        for nid, time, lane, target, hold, blocked in ev.notes:
+            trial.judge.add(NoteSpec(nid, origin + time, lane_of(lane), target, hold, blocked))
+
+    def _sample(self, ev: _StateEv) -> list[Record]:
+        out: list[Record] = []
+        if not self.names:
+            self.names = ev.names
+            self.robot = ev.robot
+            sensor_names = tuple(n for n, _ in ev.sensors)
+            wanted = tuple(c.strip() for c in self.config.force_channels.split(',')
+                           if c.strip())
+            chosen = wanted or sensor_names
+            self.channels = tuple(c for c in chosen if c in sensor_names)
+            self._session = TrackingAccumulator(len(self.names))
+            self._session_sensor_max = [-math.inf] * len(self.channels)
+            self._session_sensor_work = [0.0] * len(self.channels)
+        elif ev.names != self.names:
+            self._count_reject('robot_state', f'joint names changed from {self.names} to '
+                               f'{ev.names}')
+            return out
+        tgt = self._target
+        if tgt is None or not tgt.active:
+            return out
+        ref = self._match_target(tgt)
+        if ref is None:
+            self.untracked += 1
+            return out
+        if self._trial is None or self._trial.index != tgt.trial:
+            if self._trial is not None:
+                out += self._close_trial()
+            self._open_trial(tgt.trial, ev.t)
+        trial = self._trial
+        assert trial is not None
+        trial.end = ev.t
+        torque, kind = self._torque(ev)
+        trial.torque_kinds.add(kind)
+        # Cycle boundary (segment index or known period) before storing the new sample.
+        seg = (tgt.segment if self.config.cycle_period <= 0.0
+               else int(math.floor((ev.t - trial.start) / self.config.cycle_period + 1e-9)))
+        if trial.seg and seg != trial.seg[-1]:
+            out.append(self._cycle_record(trial, ev.t))
+            trial.cycle_start = len(trial.t)
+        trial.t.append(ev.t)
+        trial.pos.append(ev.position)
+        trial.ref.append(ref)
+        trial.torque.append(torque)
+        trial.seg.append(seg)
+        trial.tracking.update(ref, ev.position, ev.interaction)
+        assert self._session is not None
+        self._session.update(ref, ev.position, ev.interaction)
+        sensors = dict(ev.sensors)
+        theta0 = float(ev.position[0])
+        for i, ch in enumerate(self.channels):
+            f = sensors.get(ch, math.nan)
+            if math.isnan(f):
+                continue
+            trial.sensor_max[i] = max(trial.sensor_max[i], f)
+            self._session_sensor_max[i] = max(self._session_sensor_max[i], f)
+            if trial.prev_theta0 is not None:
+                trial.sensor_work[i] += f * (theta0 - trial.prev_theta0)
+            if self._session_prev0 is not None:
+                self._session_sensor_work[i] += f * (theta0 - self._session_prev0)
+        trial.prev_theta0 = theta0
+        self._session_prev0 = theta0
+        if trial.notes_seen and len(self.names) > max(self.config.finger_joints):
+            fj = self.config.finger_joints
+            pos = np.array([ev.position[j] for j in fj])
+            force = np.array([ev.interaction[j] for j in fj])
+            for o in trial.judge.update(ev.t, pos, force):
+                out.append(self._note_record(o))
+        self._add_series(ev, ref, trial.index)
+        return out
+
+    def _count_reject(self, key: str, why: str) -> None:
+        self.rejected[key] = self.rejected.get(key, 0) + 1
+        if len(self.reject_examples) < 20:
+            self.reject_examples.append(f'{key}: {why}')
+
+    def _match_target(self, tgt: _TargetEv) -> FloatArray | None:
+        if not tgt.joint_space:
+            return None
+        if tgt.names == self.names:
+            return tgt.position
+        lookup = dict(zip(tgt.names, tgt.position, strict=True))
+        if not all(n in lookup for n in self.names):
+            return None
+        return np.array([lookup[n] for n in self.names])
+
+    def _torque(self, ev: _StateEv) -> tuple[FloatArray, str]:
+        st = self._status
+        if self.config.torque_source == 'assistance' and st is not None and st.assistance.size:
+            lookup = dict(zip(st.names, st.assistance, strict=True))
+            if all(n in lookup for n in self.names):
+                return np.array([lookup[n] for n in self.names]), 'assistance'
+        return ev.effort, 'effort'
+
+    def _add_series(self, ev: _StateEv, ref: FloatArray, trial: int) -> None:
+        if ev.t < self._series_next:
+            return
+        self._series_next = ev.t + self.config.series_dt
+        s = self._series
+        s['t'].append(ev.t)
+        s['trial'].append(trial)
+        s['position'].append(ev.position.tolist())
+        s['target'].append(ref.tolist())
+        s['effort'].append(ev.effort.tolist())
+        st = self._status
+        if st is not None and st.assistance.size == len(st.names):
+            lookup = dict(zip(st.names, st.assistance, strict=True))
+            s['assistance'].append([float(lookup.get(n, math.nan)) for n in self.names])
+        else:
+            s['assistance'].append([math.nan] * len(self.names))
+        s['interaction'].append(ev.interaction.tolist())
+
+    def _open_trial(self, index: int, t0: float) -> None:
+        self._trial = _Trial(index, t0, self.names, self.channels, NoteJudge(self.judge_config))
+        pending, self._pending_notes = self._pending_notes, []
+        for ev in pending:
+            self._add_notes(ev)
+
+    def _note_record(self, o: NoteOutcome) -> Record:
+        self.outcomes.append(o)
+        v = _Values()
+        v.add('note.hit', 1.0 if o.hit else 0.0, '1')
+        v.add('note.blocked', 1.0 if o.blocked else 0.0, '1')
+        v.add('note.timing_error', o.timing_error, 's')
+        v.add('note.position_error', o.position_error, 'm')
+        v.add('note.peak_force.index', o.peak_force[0], 'N')
+        v.add('note.peak_force.middle', o.peak_force[1], 'N')
+        v.add('note.effort', o.effort, '1')
+        v.add('note.individuation', o.individuation, '1')
+        v.add('success_rate', o.success_rate, '1')
+        rec = v.record(Scope.NOTE, o.id, o.judged_at, o)
+        self.records.append(rec)
+        return rec
+
+    def _cycle_record(self, trial: _Trial, t_end: float) -> Record:
+        lo = trial.cycle_start
+        pos = np.array(trial.pos[lo:])
+        ref = np.array(trial.ref[lo:])
+        tq = np.array(trial.torque[lo:])
+        e = ref - pos
+        v = _Values()
+        v.add('cycle.duration', t_end - trial.t[lo], 's')
+        ju, _ = self._units()
+        for j, n in enumerate(self.names):
+            v.add(f'cycle.error_rms.{n}', float(np.sqrt(np.mean(e[:, j] ** 2))), ju)
+            v.add(f'cycle.torque_peak.{n}', float(np.max(np.abs(tq[:, j]))), self._eu())
+        rec = v.record(Scope.CYCLE, trial.seg[-1], t_end)
+        self.records.append(rec)
+        return rec
+
+    def _units(self) -> tuple[str, bool]:
+        linear = self.robot in LINEAR_ROBOTS
+        return ('m' if linear else 'rad'), linear
+
+    def _eu(self) -> str:
+        return 'N' if self.robot in LINEAR_ROBOTS else 'N*m'
+
+    def _tracking_values(self, v: _Values, acc: TrackingAccumulator,
+                         sensor_max: Sequence[float], sensor_work: Sequence[float]) -> None:
+        ju, linear = self._units()
+        eu = self._eu()
+        cols = {
+            'motor_function_index': (acc.motor_function_index(), '1'),
+            'rom_max': (acc.rom_max(), ju),
+            'rom_min': (acc.rom_min(), ju),
+            'strength': (acc.strength(), eu),
+            'work': (acc.work(), 'J'),
+            'position_error_rms': (acc.error_rms(), ju),
+            'position_error_max': (acc.error_max(), ju),
+            'position_error_mean_abs': (acc.error_mean_abs(), ju),
+        }
+        for key, (vals, unit) in cols.items():
+            for n, x in zip(self.names, vals, strict=True):
+                v.add(f'{key}.{n}', x, unit)
+        if not linear:
+            for key in ('position_error_rms', 'position_error_max', 'rom_max'):
+                vals, _ = cols[key]
+                for n, x in zip(self.names, vals, strict=True):
+                    v.add(f'{key}_deg.{n}', x * RAD2DEG, 'deg')
+        for ch, smax, w in zip(self.channels, sensor_max, sensor_work, strict=True):
+            v.add(f'strength_index.{ch}', smax if math.isfinite(smax) else math.nan, 'N')
+            v.add(f'work_index.{ch}', w, 'N*rad' if not linear else 'J')
+
+    def _note_values(self, v: _Values, outcomes: Sequence[NoteOutcome]) -> None:
+        if not outcomes:
+            return
+        units = {'success_rate': '1', 'success_rate_overall': '1', 'effort_mean': '1'}
+        for k, x in note_summary(outcomes, self.judge_config).items():
+            v.add(k, x, units.get(k, '1' if k.startswith('individuation.') else 'notes'))
+
+    def _trial_values(self, trial: _Trial, now: float, with_cycles: bool
+                      ) -> tuple[_Values, dict[str, Any]]:
+        v = _Values()
+        v.add('samples', trial.tracking.count, '1')
+        v.add('duration', trial.end - trial.start, 's')
+        self._tracking_values(v, trial.tracking, trial.sensor_max, trial.sensor_work)
+        t1 = math.inf if trial is self._trial else trial.end
+        v.add('assistance_count', self.assistance.count(trial.start, t1), '1')
+        v.add('assistance_time', self.assistance.duration(now, trial.start, t1), 's')
+        self._note_values(v, trial.judge.outcomes)
+        cycles: dict[str, Any] = {}
+        if with_cycles:
+            cycles = self._cycle_stats(trial, v)
+        return v, cycles
+
+    def _cycle_stats(self, trial: _Trial, v: _Values) -> dict[str, Any]:
+        if len(trial.t) < 2:
+            return {}
+        t = np.asarray(trial.t)
+        if self.config.cycle_period > 0.0:
+            ranges = segment_by_period(t, self.config.cycle_period, trial.start)
+        else:
+            ranges = segment_by_index(np.asarray(trial.seg))
+        if len(ranges) < 2:
+            return {}
+        ends = [float(t[stop]) if stop < t.size else None for _, stop in ranges]
+        durations = [(e if e is not None else float(t[stop - 1])) - float(t[start])
+                     for (start, stop), e in zip(ranges, ends, strict=True)]
+        med = float(np.median(durations))
+        keep = [i for i, (r, d) in enumerate(zip(ranges, durations, strict=True))
+                if d >= self.config.min_cycle_fraction * med and r[1] - r[0] >= 2]
+        if len(keep) < 2:
+            return {}
+        pos, ref, tq = np.asarray(trial.pos), np.asarray(trial.ref), np.asarray(trial.torque)
+        ju, _ = self._units()
+        out: dict[str, Any] = {'torque_source': '+'.join(sorted(trial.torque_kinds)),
+                               'joints': {}}
+        v.add('cycles', len(keep), '1')
+        for j, n in enumerate(self.names):
+            # 0 % is a cycle's first sample, 100 % its last (seed 004: k = 1 .. N of the
+            # cycle's own data), the same for every cycle including the last one.
+            cyc = [Cycle(t[a:b], pos[a:b, j], ref[a:b, j], tq[a:b, j])
+                   for a, b in (ranges[i] for i in keep)]
+            stats = cycle_statistics(cyc)
+            out['joints'][n] = stats.as_dict()
+            v.add(f'cycle_rms_ref_vs_mean.{n}', stats.rms_ref_vs_mean, ju)
+            v.add(f'cycle_mean_rms.{n}', stats.mean_cycle_rms, ju)
+            v.add(f'cycle_sd_rms.{n}', stats.sd_cycle_rms, ju)
+            v.add(f'cycle_torque_rms.{n}', stats.torque_rms, self._eu())
+        return out
+
+    def _close_trial(self) -> list[Record]:
+        trial = self._trial
+        assert trial is not None
+        out: list[Record] = []
+        for o in trial.judge.finish():
+            out.append(self._note_record(o))
+        if len(trial.t) > trial.cycle_start and self.config.cycle_period <= 0.0 and \
+                len(set(trial.seg)) > 1:
+            out.append(self._cycle_record(trial, trial.end))
+        v, cycles = self._trial_values(trial, trial.end, with_cycles=True)
+        rec = v.record(Scope.TRIAL, trial.index, trial.end)
+        self.records.append(rec)
+        out.append(rec)
+        self.trials.append({'index': trial.index, 'start': trial.start, 'end': trial.end,
+                            'metrics': v.metrics(), 'units': v.units(), 'cycles': cycles})
+        self._trial = None
+        return out
+
+    # --- output ---------------------------------------------------------------------------
+    def finish(self) -> list[Record]:
+        """Process everything buffered, close the open trial, emit the SESSION record."""
+        if self.finished:
+            return []
+        out = self._release(math.inf)
+        if self._trial is not None:
+            out += self._close_trial()
+        out.append(self._session_record())
+        self.finished = True
+        return out
+
+    def _session_values(self) -> _Values:
+        v = _Values()
+        now = self.last_time if not math.isnan(self.last_time) else 0.0
+        v.add('trials', len(self.trials) + (1 if self._trial is not None else 0), '1')
+        if self._session is not None:
+            v.add('samples', self._session.count, '1')
+            self._tracking_values(v, self._session, self._session_sensor_max,
+                                  self._session_sensor_work)
+        v.add('assistance_count', self.assistance.count(), '1')
+        v.add('assistance_time', self.assistance.duration(now), 's')
+        if self._sup is not None:
+            v.add('assistance_count_reported', self._sup.assistance_count, '1')
+            v.add('assistance_time_reported', self._sup.assistance_time, 's')
+        self._note_values(v, self.outcomes)
+        return v
+
+    def _session_record(self) -> Record:
+        rec = self._session_values().record(Scope.SESSION, 0, self.last_time)
+        self.records.append(rec)
+        return rec
+
+    def snapshot(self) -> Record:
+        """PERIODIC record: the open trial so far, or the session when none is open."""
+        now = self.last_time if not math.isnan(self.last_time) else 0.0
+        if self._trial is not None:
+            v, _ = self._trial_values(self._trial, now, with_cycles=False)
+            return v.record(Scope.PERIODIC, self._trial.index, now)
+        return self._session_values().record(Scope.PERIODIC, 0, now)
+
+    def summary(self) -> dict[str, Any]:
+        """The whole session as JSON-ready data (NaN -> None), as if the stream ended now."""
+        done = self
+        if not self.finished:
+            done = copy.deepcopy(self)
+            done.finish()
+        out: dict[str, Any] = json_safe(done._summary_dict())
+        return out
+
+    def _summary_dict(self) -> dict[str, Any]:
+        session = self.records[-1] if self.records and \
+            self.records[-1].scope is Scope.SESSION else self._session_record()
+        ju, _ = self._units()
+        dists: dict[str, Any] = {}
+        if len(self.trials) >= 1:
+            keys = [k for k in self.trials[0]['metrics']]
+            for k in keys:
+                vals = [tr['metrics'].get(k, math.nan) for tr in self.trials]
+                finite = [x for x in vals if x is not None and math.isfinite(x)]
+                if finite:
+                    dists[k] = box_stats(finite).as_dict()
+        sup = self._sup
+        eps = [[e.start, e.end if e.end is not None else self.last_time]
+               for e in self.assistance.episodes]
+        return {
+            'format': FORMAT,
+            'robot': self.robot,
+            'joints': list(self.names),
+            'joint_unit': ju,
+            'effort_unit': self._eu(),
+            'force_channels': list(self.channels),
+            'session_id': sup.session_id if sup else '',
+            'protocol': sup.protocol if sup else '',
+            'subject_id': sup.subject_id if sup else '',
+            'time': {'first': self.first_time, 'last': self.last_time},
+            'session': {'metrics': dict(zip(session.names, session.values, strict=True)),
+                        'units': dict(zip(session.names, session.units, strict=True))},
+            'trials': self.trials,
+            'distributions': dists,
+            'notes': [o.as_dict() for o in self.outcomes],
+            'success_curve': [[o.time, o.success_rate] for o in self.outcomes
+                              if not o.blocked],
+            'assistance_episodes': eps,
+            'series': self._series,
+            'records': [r.as_dict() for r in self.records],
+            'input': {'received': self.received, 'rejected': self.rejected,
+                      'reject_examples': self.reject_examples, 'skipped_topics': self.skipped,
+                      'late': self.late, 'untracked_samples': self.untracked},
+            'config': {'analyzer': _config_dict(self.config),
+                       'notes': _config_dict(self.judge_config)},
+        }
+
+
+def _config_dict(cfg: Any) -> dict[str, Any]:
+    from dataclasses import asdict
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(cfg).items()}
+
+
+def json_safe(obj: Any) -> Any:
+    """Copy of ``obj`` with NaN/inf floats as None and numpy values as Python ones."""
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if isinstance(obj, (np.floating, float)):
+        f = float(obj)
+        return f if math.isfinite(f) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj

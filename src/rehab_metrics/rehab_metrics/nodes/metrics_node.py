@@ -1,0 +1,147 @@
+"""metrics_node: the session's metrics, live, from the same SessionAnalyzer as rehab-analyze.
+
+Subscribes ``robot_state``, ``target``, ``notes``, ``supervisor/state``,
+``controller/status``; every message goes to :class:`SessionAnalyzer` with the node clock's
+time (sim time under ``use_sim_time``), which only uses it for messages without a stamp.
+
+Publishes ``metrics`` (rehab_interfaces/Metrics): scope PERIODIC every ``period`` seconds
+of the node clock, TRIAL / CYCLE / NOTE when the analyzer completes one; ``note_result``
+(rehab_interfaces/NoteResult) for every judged note. Service ``summary``
+(rehab_interfaces/Summary): the JSON of the whole session as the offline analysis of the
+same data would give it, plus the SESSION-scope metrics.
+
+Parameters: the fields of :class:`AnalyzerConfig` and of :class:`JudgeConfig` (prefixed
+``note_``), and ``period`` (s). Malformed messages are rejected and counted by the analyzer
+(their count is in the summary's ``input`` section and logged, throttled).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from rclpy.node import Node
+
+from rehab_interfaces.msg import (
+    ControllerStatus,
+    Metrics,
+    NoteArray,
+    NoteResult,
+    RobotState,
+    SessionState,
+    Target,
+)
+from rehab_interfaces.srv import Summary
+from rehab_metrics import convert
+from rehab_metrics.core.notes_judge import JudgeConfig
+from rehab_metrics.core.session import AnalyzerConfig, Record, Scope, SessionAnalyzer
+from rehab_metrics.errors import MetricInputError
+from rehab_sim import contract
+from rehab_sim.ros_util import StartupError, declare_config, run_node
+
+#: Subscription depth of the per-tick topics: a 1 kHz stream may burst while a service runs.
+DEPTH = 1000
+
+
+class MetricsNode(Node):
+    """Thin shell: messages -> SessionAnalyzer -> Metrics / NoteResult / Summary."""
+
+    def __init__(self) -> None:
+        super().__init__('metrics')
+        try:
+            config = declare_config(self, AnalyzerConfig)
+            judge = declare_config(self, JudgeConfig, prefix='note_')
+        except MetricInputError as exc:
+            raise StartupError(f'{self.get_name()}: invalid configuration: {exc}') from exc
+        period = float(self.declare_parameter('period', 1.0).value)
+        if not period > 0.0:
+            raise StartupError(f'period must be > 0 s, got {period}')
+        self.analyzer = SessionAnalyzer(config, judge)
+        self._errors = 0
+        self.pub_metrics = self.create_publisher(Metrics, contract.METRICS,
+                                                 contract.status_qos(100))
+        self.pub_notes = self.create_publisher(NoteResult, contract.NOTE_RESULT,
+                                               contract.status_qos(100))
+        subs: list[tuple[Any, str, Any]] = [
+            (RobotState, contract.ROBOT_STATE, contract.control_qos(DEPTH)),
+            (Target, contract.TARGET, contract.control_qos(DEPTH)),
+            (NoteArray, contract.NOTES, contract.status_qos(100)),
+            (SessionState, contract.SUPERVISOR_STATE, contract.latched_qos()),
+            (ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos(DEPTH)),
+        ]
+        for msg_type, topic, qos in subs:
+            self.create_subscription(msg_type, topic,
+                                     lambda m, t=topic: self._on_message(t, m), qos)
+        self.create_service(Summary, 'summary', self._on_summary)
+        self.create_timer(period, self._on_timer)
+        self.get_logger().info('metrics node ready')
+
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_message(self, topic: str, msg: Any) -> None:
+        rejected = sum(self.analyzer.rejected.values())
+        try:
+            records = self.analyzer.feed(topic, self._now(), msg)
+        except Exception as exc:  # noqa: BLE001 - one bad event must not end the node
+            self._errors += 1
+            self.get_logger().error(f'{topic}: analysis failed: {exc}',
+                                    throttle_duration_sec=5.0)
+            return
+        if sum(self.analyzer.rejected.values()) > rejected:
+            self.get_logger().warning(
+                f'rejected malformed message(s): {self.analyzer.reject_examples[-1]} '
+                f'(total {sum(self.analyzer.rejected.values())})', throttle_duration_sec=5.0)
+        self._publish(records)
+
+    def _publish(self, records: list[Record]) -> None:
+        for rec in records:
+            self.pub_metrics.publish(convert.record_to_metrics(rec))
+            if rec.scope is Scope.NOTE and rec.note is not None:
+                self.pub_notes.publish(convert.outcome_to_note_result(rec.note))
+
+    def _on_timer(self) -> None:
+        if self.analyzer.finished or not self.analyzer.names:
+            return
+        self.pub_metrics.publish(convert.record_to_metrics(self.analyzer.snapshot()))
+
+    def _on_summary(self, request: Summary.Request, response: Summary.Response
+                    ) -> Summary.Response:
+        try:
+            summary = self.analyzer.summary()
+        except Exception as exc:  # noqa: BLE001 - answer with the reason instead of dying
+            response.success = False
+            response.message = f'summary failed: {exc}'
+            return response
+        session = summary['session']
+        names = list(session['metrics'])
+        response.metrics = convert.record_to_metrics(Record(
+            Scope.SESSION, 0, float(summary['time']['last'] or 0.0), tuple(names),
+            tuple(float('nan') if session['metrics'][n] is None else session['metrics'][n]
+                  for n in names),
+            tuple(session['units'][n] for n in names)))
+        response.json = json.dumps(summary, allow_nan=False)
+        response.success = True
+        response.message = (f'{len(summary["trials"])} trial(s), {len(summary["notes"])} '
+                            f'note(s), {sum(summary["input"]["rejected"].values())} rejected')
+        return response
+
+    def finish(self) -> None:
+        """Close the session on shutdown and publish the last records (best effort)."""
+        try:
+            self._publish(self.analyzer.finish())
+        except Exception as exc:  # noqa: BLE001 - shutting down anyway
+            self.get_logger().warning(f'final metrics not published: {exc}')
+
+
+def _shutdown(node: Node) -> None:
+    if isinstance(node, MetricsNode):
+        node.finish()
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(MetricsNode, args, on_shutdown=_shutdown)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,154 @@
+"""Message <-> simulator-core conversion: the only module where both worlds meet.
+
+Time: in lock-step the stamp of tick k is exactly ``k * period`` in integer nanoseconds
+(``period_ns = round(1e9 / control_rate)``), so stamps are reproducible bit for bit.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+
+from rehab_interfaces.msg import Disturbance, EffortCommand, RobotState, Target
+from rehab_sim.core.robots import RobotSpec
+from rehab_sim.core.sim import SimState
+from rehab_sim.errors import MessageError
+
+__all__ = [
+    'WRENCH_FIELDS',
+    'command_from_msg',
+    'disturbance_from_msg',
+    'ns_to_time',
+    'state_to_joint_state',
+    'state_to_msg',
+    'state_to_wrench',
+    'target_from_msg',
+    'tick_stamp_ns',
+    'time_to_ns',
+]
+
+#: Which raw sensor channel goes to which WrenchStamped field, per robot (the wrench is the
+#: robot's primary force sensor in its own frame, ``<robot>_sensor``).
+WRENCH_FIELDS: dict[str, tuple[str, ...]] = {
+    'elbow': ('force.x',),                      # load cell f_e, N (tangential)
+    'rehabroby': ('force.x', 'force.y'),        # elbow, shoulder press sensors, N
+    'finger': ('force.x', 'force.y'),           # index, middle finger force, N
+    'planar_arm': ('force.x', 'force.y'),       # hand force, N
+    'parallel4': ('force.x', 'force.y', 'force.z', 'torque.z'),  # handle wrench
+    'lowerlimb': ('torque.x', 'torque.y', 'torque.z'),  # hip, knee, ankle torque, N*m
+}
+
+
+def tick_stamp_ns(tick: int, period_ns: int) -> int:
+    """Sim time of tick ``tick``, ns (exact integer arithmetic)."""
+    return int(tick) * int(period_ns)
+
+
+def ns_to_time(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def time_to_ns(t: Time) -> int:
+    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+
+
+def state_to_msg(state: SimState, robot: RobotSpec, stamp: Time,
+                 frame_id: str = '') -> RobotState:
+    """RobotState of one tick (names and units as in the message definition)."""
+    msg = RobotState()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.tick = int(state.tick)
+    msg.robot = robot.name
+    msg.name = list(robot.joint_names)
+    msg.position = state.position.tolist()
+    msg.velocity = state.velocity.tolist()
+    msg.effort = state.effort.tolist()
+    msg.interaction = state.interaction.tolist()
+    msg.motor_current = state.motor_current.tolist()
+    msg.sensor_name = list(robot.sensor_names)
+    msg.sensor_value = state.sensor_value.tolist()
+    msg.task_name = list(robot.task_names)
+    msg.task_position = state.task_position.tolist()
+    msg.task_velocity = state.task_velocity.tolist()
+    msg.patient_effort = state.patient_effort.tolist()
+    msg.disturbance = state.disturbance.tolist()
+    msg.status = int(state.status)
+    msg.commands_rejected = int(state.commands_rejected)
+    msg.watchdog_trips = int(state.watchdog_trips)
+    msg.deadline_misses = int(state.deadline_misses)
+    return msg
+
+
+def state_to_joint_state(state: SimState, robot: RobotSpec, stamp: Time) -> JointState:
+    """sensor_msgs/JointState for tools (effort = the applied actuator effort)."""
+    msg = JointState()
+    msg.header.stamp = stamp
+    msg.name = list(robot.joint_names)
+    msg.position = state.position.tolist()
+    msg.velocity = state.velocity.tolist()
+    msg.effort = state.effort.tolist()
+    return msg
+
+
+def state_to_wrench(state: SimState, robot: RobotSpec, stamp: Time) -> WrenchStamped:
+    """The raw force sensor channels as a WrenchStamped (mapping: :data:`WRENCH_FIELDS`)."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = f'{robot.name}_sensor'
+    for path, value in zip(WRENCH_FIELDS.get(robot.name, ()), state.sensor_value.tolist(),
+                           strict=False):
+        group, axis = path.split('.')
+        setattr(getattr(msg.wrench, group), axis, float(value))
+    return msg
+
+
+def command_from_msg(msg: EffortCommand) -> tuple[int, list[str], list[float]]:
+    """(tick, joint names, effort) of a command; validation is the simulator's job."""
+    return int(msg.tick), list(msg.name), list(msg.effort)
+
+
+def target_from_msg(msg: Target, robot: RobotSpec
+                    ) -> tuple[bool, list[float], list[float], list[float]]:
+    """(task_space, position, velocity, acceleration) reordered to the robot's order.
+
+    Raises:
+        MessageError: unknown space, names that are not the robot's joints / task
+            coordinates, or arrays of the wrong length.
+    """
+    if msg.space == Target.SPACE_JOINT:
+        order, task = list(robot.joint_names), False
+    elif msg.space == Target.SPACE_TASK:
+        order, task = list(robot.task_names), True
+        if not order:
+            raise MessageError(f'target: robot {robot.name!r} has no task space')
+    else:
+        raise MessageError(f'target: unknown space {msg.space}')
+    names = list(msg.name)
+    if sorted(names) != sorted(order):
+        raise MessageError(f'target: names {names} are not {order}')
+    n = len(names)
+    arrays: list[list[float]] = []
+    for label in ('position', 'velocity', 'acceleration'):
+        values = list(getattr(msg, label))
+        if label != 'position' and not values:
+            values = [0.0] * n
+        if len(values) != n:
+            raise MessageError(f'target: {label} has {len(values)} values for {n} names')
+        if not all(math.isfinite(v) for v in values):
+            raise MessageError(f'target: {label} is not finite')
+        arrays.append([values[names.index(o)] for o in order])
+    return task, arrays[0], arrays[1], arrays[2]
+
+
+def disturbance_from_msg(msg: Disturbance) -> tuple[list[str], list[float]]:
+    """(joint names, efforts) of a held disturbance."""
+    names: Sequence[str] = list(msg.name)
+    effort = list(msg.effort)
+    if len(names) != len(effort):
+        raise MessageError(f'disturbance: {len(names)} names but {len(effort)} efforts')
+    return list(names), effort

@@ -1,0 +1,507 @@
+"""sim_node: the MuJoCo simulator with the virtual patient, the reference driver of the graph.
+
+Thin shell around :class:`rehab_sim.core.sim.Simulator`: parameters -> core config, messages
+-> core calls, core state -> messages. The driver contract it honours is
+docs/driver_contract.md.
+
+Time model (parameter ``mode``):
+
+* ``lockstep``: publish ``/clock`` and the state of tick k, then spin the executor until
+  the ``EffortCommand`` with ``tick == k`` has arrived (and, while a trajectory node
+  publishes ``target``, the ``Target`` stamped like state k), at most ``lockstep_timeout``
+  of wall time; a timeout is a lock-step miss (counted, STATUS_LOCKSTEP_MISS on the next
+  state) and the tick is stepped with the hold / watchdog rule. Start: until the first
+  answer arrives, state 0 is re-published every ``lockstep_timeout`` without stepping, so
+  a session starts at tick 0 whenever the controller comes up (deterministic). With
+  ``wait_for_controller:=false`` the sim instead ticks at the real-time pace with safe
+  torque while no ``effort_command`` publisher exists. While no controller publisher
+  exists after the start, ticks are paced at real time (no busy loop, no misses counted).
+* ``realtime``: a paced loop on the wall clock at the control rate (spin the executor until
+  ~0.3 ms before the deadline, then spin on ``time.monotonic_ns``); the last command is
+  held; a tick whose answer to the previous state is missing while a controller is present,
+  or a loop overrun, counts in ``deadline_misses``.
+
+The loop is driven from ``main`` (not a timer): ``EventsExecutor.spin_once`` is called
+between ticks, so callbacks and physics share one thread and never race.
+"""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from rehab_interfaces.msg import (
+    Disturbance,
+    EffortCommand,
+    RobotState,
+    SessionState,
+    Target,
+)
+from rehab_interfaces.srv import SetPatient
+from rehab_sim import contract, convert
+from rehab_sim.core.patient import PatientError, list_profiles, load_profile
+from rehab_sim.core.robots import UnknownRobotError, get_robot, robot_names
+from rehab_sim.core.sim import SimConfig, SimConfigError, SimState, Simulator
+from rehab_sim.errors import DisturbanceError, MessageError
+from rehab_sim.ros_util import StartupError, declare_config
+
+MODES = ('lockstep', 'realtime')
+NO_PATIENT = 'none'
+
+
+@dataclass(frozen=True)
+class SimNodeConfig:
+    """Parameters of sim_node (one ROS parameter per field)."""
+
+    robot: str = field(default='elbow', metadata={
+        'description': f'robot model: {", ".join(robot_names())}'})
+    patient: str = field(default='healthy', metadata={
+        'description': 'virtual patient profile (or a YAML path); "none" for no person'})
+    patient_seed: int = field(default=0, metadata={
+        'description': 'population seed of the virtual patient', 'range': (0, 2 ** 31 - 1)})
+    patient_overrides: str = field(default='', metadata={
+        'description': 'YAML mapping of profile fields to override'})
+    mode: str = field(default='lockstep', metadata={
+        'description': 'time model: lockstep (publishes /clock) or realtime'})
+    watchdog_timeout: float = field(default=contract.WATCHDOG_TIMEOUT_S, metadata={
+        'description': 'no fresh command for this long -> safe damping', 'unit': 's',
+        'range': (0.001, 10.0)})
+    lockstep_timeout: float = field(default=contract.LOCKSTEP_TIMEOUT_S, metadata={
+        'description': 'lock-step wall-clock wait for the answer to a tick', 'unit': 's',
+        'range': (0.001, 60.0)})
+    wait_for_controller: bool = field(default=True, metadata={
+        'description': 'lock-step: hold tick 0 until the first command answers it'})
+    force_noise: float = field(default=0.0, metadata={
+        'description': 'std of the raw force sensor noise', 'unit': 'N | N*m',
+        'range': (0.0, 100.0)})
+    noise_seed: int = field(default=0, metadata={
+        'description': 'seed of the sensor noise', 'range': (0, 2 ** 31 - 1)})
+    disturbance: str = field(default='', metadata={
+        'description': 'YAML list of scheduled disturbances (core/disturbances.py)'})
+    safe_damping_gain: float = field(default=0.5, metadata={
+        'description': 'safe damping b = gain * effort_limit / velocity_limit',
+        'range': (0.0, 10.0)})
+    soft_limit_margin: float = field(default=0.02, metadata={
+        'description': 'soft position-limit zone, fraction of the range',
+        'range': (0.0, 0.45)})
+    upper_arm: float = field(default=0.0, metadata={
+        'description': 'rehabroby upper arm length (0: default 0.30)', 'unit': 'm',
+        'range': (0.0, 0.40)})
+    forearm: float = field(default=0.0, metadata={
+        'description': 'rehabroby forearm length (0: default 0.25)', 'unit': 'm',
+        'range': (0.0, 0.30)})
+    thigh: float = field(default=0.0, metadata={
+        'description': 'lowerlimb thigh length (0: default 0.415)', 'unit': 'm',
+        'range': (0.0, 0.465)})
+    shank: float = field(default=0.0, metadata={
+        'description': 'lowerlimb shank length (0: default 0.415)', 'unit': 'm',
+        'range': (0.0, 0.465)})
+    foot: float = field(default=0.0, metadata={
+        'description': 'lowerlimb foot length (0: default 0.085)', 'unit': 'm',
+        'range': (0.0, 0.095)})
+    initial_position: tuple[float, ...] = field(default=(), metadata={
+        'description': 'joint positions at reset (empty: the robot home posture)',
+        'unit': 'rad | m'})
+    frame_id: str = field(default='', metadata={'description': 'RobotState header frame'})
+    diagnostics_period: float = field(default=1.0, metadata={
+        'description': 'period of /diagnostics', 'unit': 's', 'range': (0.05, 60.0)})
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise ValueError(f'mode {self.mode!r} unknown; valid: {", ".join(MODES)}')
+
+
+LENGTH_PARAMS = ('upper_arm', 'forearm', 'thigh', 'shank', 'foot')
+
+
+def _declare(node: Node, cls: type[Any]) -> Any:
+    """ros_util.declare_config, tolerating empty-array defaults without an override.
+
+    In Jazzy ``get_parameter`` raises ParameterUninitializedException for an array parameter
+    declared by type only; ros_util maps a NOT_SET value to the empty tuple, so answer
+    NOT_SET while it runs (same adapter as rehab_control.nodes.common; remove once
+    ros_util reads the value that ``declare_parameter`` returns).
+    """
+    from rclpy.exceptions import ParameterUninitializedException
+    from rclpy.parameter import Parameter
+
+    original = node.get_parameter
+
+    def get_parameter(name: str) -> Parameter:
+        try:
+            return original(name)
+        except ParameterUninitializedException:
+            return Parameter(name, Parameter.Type.NOT_SET)
+
+    node.get_parameter = get_parameter  # type: ignore[method-assign]
+    try:
+        return declare_config(node, cls)
+    finally:
+        del node.get_parameter
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+class SimNode(Node):
+    """The simulator node. ``run(executor)`` is its loop (see the module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__('sim')
+        cfg = _declare(self, SimNodeConfig)
+        self.cfg = cfg
+        try:
+            self.robot = get_robot(cfg.robot)
+        except UnknownRobotError as exc:
+            raise StartupError(str(exc)) from None
+        lengths = {}
+        for name in LENGTH_PARAMS:
+            value = getattr(cfg, name)
+            if value > 0.0:
+                if name not in self.robot.length_params:
+                    raise StartupError(f'parameter {name!r} does not apply to robot '
+                                       f'{self.robot.name!r}')
+                lengths[name] = value
+        try:
+            sim_cfg = SimConfig(
+                watchdog_timeout=cfg.watchdog_timeout,
+                safe_damping_gain=cfg.safe_damping_gain,
+                soft_limit_margin=cfg.soft_limit_margin,
+                force_noise=cfg.force_noise, noise_seed=cfg.noise_seed,
+                lengths=tuple(sorted(lengths.items())),
+                initial_position=cfg.initial_position)
+            self.sim = Simulator(self.robot, sim_cfg, None, cfg.disturbance)
+            self.sim.set_patient(self._make_patient(cfg.patient, cfg.patient_seed,
+                                                    cfg.patient_overrides))
+        except (SimConfigError, DisturbanceError, PatientError) as exc:
+            raise StartupError(f'{self.get_name()}: {exc}') from None
+        self.lockstep = cfg.mode == 'lockstep'
+        self.period_ns = int(round(1e9 / self.robot.control_rate))
+
+        qos = contract.control_qos()
+        self.pub_state = self.create_publisher(RobotState, contract.ROBOT_STATE, qos)
+        self.pub_joint = self.create_publisher(JointState, contract.JOINT_STATES, qos)
+        self.pub_wrench = self.create_publisher(WrenchStamped, contract.INTERACTION_WRENCH,
+                                                qos)
+        self.pub_diag = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        self.pub_clock = (self.create_publisher(Clock, contract.CLOCK,
+                                                contract.clock_publisher_qos())
+                          if self.lockstep else None)
+        self.sub_cmd = self.create_subscription(EffortCommand, contract.EFFORT_COMMAND,
+                                                self._on_command, qos)
+        self.sub_target = self.create_subscription(Target, contract.TARGET, self._on_target,
+                                                   qos)
+        self.create_subscription(Disturbance, contract.DISTURBANCE, self._on_disturbance,
+                                 contract.status_qos())
+        self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
+                                 contract.latched_qos())
+        self.create_service(Trigger, 'reset', self._on_reset)
+        self.create_service(SetPatient, 'set_patient', self._on_set_patient)
+
+        self._answered_tick = -1       # tick of the last command received (any verdict)
+        self._target_seen = False
+        self._target_stamp_ns = -1
+        self._reset_pending = False
+        self._started = False
+        self._bad_targets = 0
+        self._window_t = time.monotonic()
+        self._window_ticks = 0
+        self._rate = 0.0
+        self._overruns = 0
+        self._lockstep_misses = 0
+        self._miss_pending = False
+        self._last_reject = ''
+        self.get_logger().info(
+            f'{self.robot.name}: {self.robot.n_joints} joints at {self.robot.control_rate:g} '
+            f'Hz ({self.robot.substeps} x {self.robot.physics_dt * 1e3:g} ms physics), mode '
+            f'{cfg.mode}, patient {cfg.patient!r} seed {cfg.patient_seed}')
+
+    # ---------------------------------------------------------------------------- patient
+    def _make_patient(self, name: str, seed: int, overrides: str) -> Any:
+        if name == NO_PATIENT or not name:
+            return None
+        extra: dict[str, Any] = {}
+        if overrides.strip():
+            try:
+                loaded = yaml.safe_load(overrides)
+            except yaml.YAMLError as exc:
+                raise PatientError(f'patient overrides are not valid YAML: {exc}') from None
+            if not isinstance(loaded, dict):
+                raise PatientError(f'patient overrides must be a mapping, got {loaded!r}')
+            extra = loaded
+        try:
+            profile = load_profile(name, extra)
+        except (PatientError, FileNotFoundError, OSError) as exc:
+            text = str(exc)
+            if 'valid' not in text:
+                text += f' (valid patients: {", ".join(list_profiles())})'
+            raise PatientError(f'{text}; or {NO_PATIENT!r} for no person') from None
+        return self.sim.make_patient(profile, seed)
+
+    # -------------------------------------------------------------------------- callbacks
+    def _on_command(self, msg: EffortCommand) -> None:
+        tick, names, effort = convert.command_from_msg(msg)
+        reason = self.sim.submit_command(tick, names, effort)
+        if tick == self.sim.tick:
+            self._answered_tick = tick
+        if reason is not None:
+            self._last_reject = f'tick {tick}: {reason.value}'
+            self.get_logger().warning(f'rejected effort_command ({self._last_reject})',
+                                      throttle_duration_sec=1.0)
+
+    def _on_target(self, msg: Target) -> None:
+        self._target_seen = True
+        self._target_stamp_ns = convert.time_to_ns(msg.header.stamp)
+        try:
+            task, pos, vel, acc = convert.target_from_msg(msg, self.robot)
+            self.sim.set_target(pos, vel, acc, task_space=task)
+        except (MessageError, SimConfigError) as exc:
+            self._bad_targets += 1
+            self.get_logger().warning(f'target ignored: {exc}', throttle_duration_sec=1.0)
+
+    def _on_disturbance(self, msg: Disturbance) -> None:
+        try:
+            names, effort = convert.disturbance_from_msg(msg)
+            self.sim.hold_disturbance(names, effort)
+        except (MessageError, SimConfigError, DisturbanceError) as exc:
+            self.get_logger().warning(f'disturbance ignored: {exc}')
+
+    def _on_supervisor(self, msg: SessionState) -> None:
+        active = msg.state in (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
+        if active != self.sim.estop:
+            self.get_logger().warning(f'supervisor e-stop {"on" if active else "off"}')
+        self.sim.set_estop(active)
+
+    def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        self.sim.reset()
+        self._answered_tick = -1
+        self._reset_pending = True
+        self._started = False
+        res.success = True
+        res.message = f'{self.robot.name} reset to tick 0'
+        self.get_logger().info(res.message)
+        return res
+
+    def _on_set_patient(self, req: SetPatient.Request,
+                        res: SetPatient.Response) -> SetPatient.Response:
+        try:
+            patient = self._make_patient(req.profile, int(req.seed), req.overrides_yaml)
+            self.sim.set_patient(patient)
+        except (PatientError, SimConfigError) as exc:
+            res.success = False
+            res.message = str(exc)
+            return res
+        res.success = True
+        res.message = f'patient {req.profile!r} seed {req.seed}'
+        self.get_logger().info(res.message)
+        return res
+
+    # ------------------------------------------------------------------------ publishing
+    def _stamp(self, state: SimState) -> Any:
+        if self.lockstep:
+            return convert.ns_to_time(convert.tick_stamp_ns(state.tick, self.period_ns))
+        return self.get_clock().now().to_msg()
+
+    def _publish(self, state: SimState) -> None:
+        stamp = self._stamp(state)
+        if self.pub_clock is not None:
+            self.pub_clock.publish(Clock(clock=stamp))
+        self.pub_state.publish(convert.state_to_msg(state, self.robot, stamp,
+                                                    self.cfg.frame_id))
+        self.pub_joint.publish(convert.state_to_joint_state(state, self.robot, stamp))
+        self.pub_wrench.publish(convert.state_to_wrench(state, self.robot, stamp))
+
+    def _diagnostics(self, now: float) -> None:
+        elapsed = now - self._window_t
+        if elapsed < self.cfg.diagnostics_period:
+            return
+        self._rate = self._window_ticks / elapsed
+        self._window_t, self._window_ticks = now, 0
+        st = self.sim.state
+        status = DiagnosticStatus()
+        status.name = f'{self.get_name()}: {self.robot.name} driver'
+        status.hardware_id = f'sim:{self.robot.name}'
+        if st.status & 16:
+            status.level = DiagnosticStatus.ERROR
+            status.message = f'fault: {self.sim.fault_reason}'
+        elif st.status & (1 | 4 | 8):
+            status.level = DiagnosticStatus.WARN
+            status.message = 'safe torque (watchdog, e-stop or rejected command)'
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = 'running'
+        values = {
+            'mode': self.cfg.mode, 'tick': st.tick, 'control_rate': self.robot.control_rate,
+            'achieved_rate': round(self._rate, 2), 'overruns': self._overruns,
+            'lockstep_misses': self._lockstep_misses,
+            'deadline_misses': st.deadline_misses,
+            'rejected_commands': st.commands_rejected, 'last_rejection': self._last_reject,
+            'watchdog_trips': st.watchdog_trips, 'ignored_targets': self._bad_targets,
+            'status_bits': st.status, 'estop': self.sim.estop,
+        }
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [status]
+        self.pub_diag.publish(arr)
+
+    # -------------------------------------------------------------------------------- loop
+    def _controller_present(self) -> bool:
+        return self.sub_cmd.get_publisher_count() > 0
+
+    def _spin_until(self, executor: Any, done: Any, deadline_ns: int) -> bool:
+        """Spin callbacks until ``done()`` or the monotonic deadline; True if done."""
+        while not done():
+            if self._reset_pending:
+                return False
+            remaining = deadline_ns - time.monotonic_ns()
+            if remaining <= 0:
+                return False
+            executor.spin_once(timeout_sec=min(remaining, 50_000_000) / 1e9)
+        return True
+
+    def _pace(self, executor: Any, deadline_ns: int) -> None:
+        """Process callbacks until the wall-clock deadline, then spin on monotonic_ns."""
+        guard = 300_000
+        while True:
+            remaining = deadline_ns - time.monotonic_ns()
+            if remaining <= 0 or self._reset_pending:
+                return
+            if remaining > guard:
+                executor.spin_once(timeout_sec=(remaining - guard) / 1e9)
+            else:
+                while time.monotonic_ns() < deadline_ns:
+                    pass
+                return
+
+    def run(self, executor: Any) -> None:
+        if self.lockstep:
+            self._run_lockstep(executor)
+        else:
+            self._run_realtime(executor)
+
+    def _answered(self, tick: int) -> bool:
+        if self._answered_tick != tick:
+            return False
+        if self._target_seen and self.sub_target.get_publisher_count() > 0:
+            return self._target_stamp_ns == convert.tick_stamp_ns(tick, self.period_ns)
+        return True
+
+    def _run_lockstep(self, executor: Any) -> None:
+        timeout_ns = int(self.cfg.lockstep_timeout * 1e9)
+        self._publish(self.sim.state)
+        next_pace = time.monotonic_ns()
+        while rclpy.ok(context=self.context):
+            now = time.monotonic()
+            self._diagnostics(now)
+            if self._reset_pending:
+                self._reset_pending = False
+                self._publish(self.sim.state)
+                continue
+            k = self.sim.tick
+            missed = False
+            if not self._started and self.cfg.wait_for_controller:
+                # Hold tick 0 until a command answers it; re-publish in case it was lost.
+                if not self._spin_until(executor, lambda: self._answered(0),
+                                        time.monotonic_ns() + timeout_ns):
+                    if not self._reset_pending:
+                        self._publish(self.sim.state)
+                    continue
+                self._started = True
+            elif self._controller_present():
+                self._started = True
+                ok = self._spin_until(executor, lambda k=k: self._answered(k),
+                                      time.monotonic_ns() + timeout_ns)
+                if self._reset_pending:
+                    continue
+                missed = not ok
+                if missed:
+                    self._lockstep_misses += 1
+            else:
+                # Nobody commands: tick at the real-time pace with safe torque.
+                next_pace = max(next_pace + self.period_ns, time.monotonic_ns())
+                self._pace(executor, next_pace)
+                if self._reset_pending:
+                    continue
+            state = self.sim.step(missed=missed)
+            self._window_ticks += 1
+            self._publish(state)
+
+    def _run_realtime(self, executor: Any) -> None:
+        period = self.period_ns
+        self._publish(self.sim.state)
+        deadline = time.monotonic_ns() + period
+        while rclpy.ok(context=self.context):
+            self._pace(executor, deadline)
+            if self._reset_pending:
+                self._reset_pending = False
+                self._publish(self.sim.state)
+                deadline = time.monotonic_ns() + period
+                continue
+            k = self.sim.tick
+            if self._controller_present() and self._answered_tick != k and k > 0:
+                self.sim.count_overrun()   # the answer to state k is late
+            state = self.sim.step()
+            self._window_ticks += 1
+            self._publish(state)
+            self._diagnostics(time.monotonic())
+            now = time.monotonic_ns()
+            deadline += period
+            if now > deadline:
+                # Overran a whole period: count it and re-anchor instead of bursting.
+                self._overruns += 1
+                self.sim.count_overrun()
+                deadline = now + period
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point: like ros_util.run_node, but the node's own paced loop drives the executor.
+
+    Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad parameters (unknown robot/patient...),
+    1 unexpected crash.
+    """
+    from rclpy.experimental import EventsExecutor
+
+    rclpy.init(args=args if args is not None else sys.argv)
+    node: SimNode | None = None
+    code = 0
+    try:
+        try:
+            node = SimNode()
+        except (StartupError, ValueError) as exc:
+            print(f'error: {exc}', file=sys.stderr)
+            return 2
+        signal.signal(signal.SIGTERM, _raise_interrupt)
+        executor = EventsExecutor()
+        executor.add_node(node)
+        node.run(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except Exception:  # noqa: BLE001 - report and exit non-zero; nothing physical is left on
+        import traceback
+        traceback.print_exc()
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
+

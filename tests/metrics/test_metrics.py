@@ -1,0 +1,143 @@
+"""Seed metric functions against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rehab_metrics.core.metrics import (
+    AssistanceTracker,
+    SuccessRateWindow,
+    TrackingAccumulator,
+    box_stats,
+    effort_ratio,
+    individuation_ratio,
+    individuation_summary,
+    max_rom,
+    motor_function_index,
+    position_error,
+    strength_index,
+    success_rate,
+    work_index,
+)
+from rehab_metrics.errors import MetricInputError
+
+
+def test_motor_function_index_perfect_and_offset() -> None:
+    theta_d = np.array([0.0, 0.5, 1.0, 1.5, 2.0])
+    assert motor_function_index(theta_d, theta_d) == 1.0
+    # sum theta_d = 5.0; the patient lags by 0.1 rad on every sample: sum theta = 4.5,
+    # P = 1 - 0.5 / 5 = 0.9.
+    assert motor_function_index(theta_d, theta_d - 0.1) == pytest.approx(0.9)
+    # Overshoot counts the same as undershoot (absolute value).
+    assert motor_function_index(theta_d, theta_d + 0.1) == pytest.approx(0.9)
+    assert math.isnan(motor_function_index([0.0, 0.0], [0.1, 0.2]))
+
+
+def test_rom_strength_and_work_of_a_known_path() -> None:
+    theta = np.array([0.0, 0.1, 0.3, 0.6, 0.5])
+    force = np.array([1.0, 2.0, 3.0, 4.0, 5.0])
+    assert max_rom(theta) == 0.6
+    assert strength_index(force) == 5.0
+    # W = 2*0.1 + 3*0.2 + 4*0.3 + 5*(-0.1) = 0.2 + 0.6 + 1.2 - 0.5 = 1.5
+    assert work_index(force, theta) == pytest.approx(1.5)
+    # A constant 2 N over a 1 rad sweep in 100 steps is 2 N*rad, whatever the step.
+    sweep = np.linspace(0.0, 1.0, 101)
+    assert work_index(np.full(101, 2.0), sweep) == pytest.approx(2.0)
+
+
+def test_metric_inputs_are_checked() -> None:
+    with pytest.raises(MetricInputError, match='theta_d has 3 samples but theta has 2'):
+        motor_function_index([1, 2, 3], [1, 2])
+    with pytest.raises(MetricInputError, match='empty'):
+        max_rom([])
+    with pytest.raises(MetricInputError, match='non-finite'):
+        strength_index([1.0, math.nan])
+
+
+def test_position_error_in_degrees_of_a_known_offset() -> None:
+    target = np.deg2rad([10.0, 20.0, 30.0, 40.0])
+    actual = target - np.deg2rad([1.0, -1.0, 1.0, -3.0])
+    pe = position_error(target, actual)
+    # errors 1, -1, 1, -3 deg: RMS = sqrt((1+1+1+9)/4) = sqrt(3); max 3; mean abs 1.5
+    assert np.rad2deg(pe.rms) == pytest.approx(math.sqrt(3.0))
+    assert np.rad2deg(pe.max_abs) == pytest.approx(3.0)
+    assert np.rad2deg(pe.mean_abs) == pytest.approx(1.5)
+
+
+def test_tracking_accumulator_equals_the_batch_functions() -> None:
+    rng = np.random.default_rng(3)
+    target = rng.uniform(0.1, 2.0, (50, 2))
+    actual = target + rng.normal(0.0, 0.05, (50, 2))
+    force = rng.uniform(-1.0, 3.0, (50, 2))
+    acc = TrackingAccumulator(2)
+    for k in range(50):
+        acc.update(target[k], actual[k], force[k])
+    for j in range(2):
+        assert acc.motor_function_index()[j] == pytest.approx(
+            motor_function_index(target[:, j], actual[:, j]))
+        assert acc.rom_max()[j] == max_rom(actual[:, j])
+        assert acc.strength()[j] == strength_index(force[:, j])
+        assert acc.work()[j] == pytest.approx(work_index(force[:, j], actual[:, j]))
+        pe = position_error(target[:, j], actual[:, j])
+        assert acc.error_rms()[j] == pytest.approx(pe.rms)
+        assert acc.error_max()[j] == pytest.approx(pe.max_abs)
+
+
+def test_success_rate_over_the_25_preceding_notes() -> None:
+    # 30 notes: the first 10 missed, then 20 hit. After note 30 the window holds notes
+    # 6..30: 5 misses and 20 hits -> 0.8.
+    hits = [False] * 10 + [True] * 20
+    assert success_rate(hits) == pytest.approx(20 / 25)
+    window = SuccessRateWindow()
+    rates = [window.add(h) for h in hits]
+    assert rates[-1] == pytest.approx(0.8)
+    # Before 25 notes the rate is over the notes so far: 10 misses then 1 hit -> 1/11.
+    assert rates[10] == pytest.approx(1 / 11)
+    # At note 25 the window is full: 10 misses + 15 hits.
+    assert rates[24] == pytest.approx(15 / 25)
+    assert math.isnan(success_rate([]))
+
+
+def test_effort_and_individuation_exclusions() -> None:
+    assert effort_ratio(15.0, 30.0) == 0.5
+    with pytest.raises(MetricInputError):
+        effort_ratio(1.0, 0.0)
+    # wrong 0.2, right 0.5 -> 0.4
+    assert individuation_ratio(0.2, 0.5, min_force=0.02) == pytest.approx(0.4)
+    # wrong 0.6 > 1.25 x right 0.4 = 0.5 -> wrong note attempted, excluded
+    assert math.isnan(individuation_ratio(0.6, 0.4, min_force=0.02))
+    # exactly 1.25 x is kept
+    assert individuation_ratio(0.5, 0.4, min_force=0.02) == pytest.approx(1.25)
+    # no measurable force on either finger -> excluded
+    assert math.isnan(individuation_ratio(0.01, 0.015, min_force=0.02))
+    # session value: mean wrong / mean right over the kept notes only
+    pairs = [(0.2, 0.5), (0.1, 0.3), (0.6, 0.4), (0.0, 0.01)]
+    value, kept = individuation_summary(pairs, min_force=0.02)
+    assert kept == 2
+    assert value == pytest.approx((0.3 / 2) / (0.8 / 2))
+
+
+def test_assistance_count_and_duration() -> None:
+    tr = AssistanceTracker()
+    for t, a in [(0.0, False), (2.0, True), (3.0, True), (4.5, False), (6.0, True),
+                 (7.0, False), (8.0, True)]:
+        tr.update(t, a)
+    assert tr.count() == 3
+    assert tr.duration(now=9.0) == pytest.approx(2.5 + 1.0 + 1.0)
+    assert tr.count(5.0, 10.0) == 2
+    assert tr.duration(now=9.0, t0=4.0, t1=6.5) == pytest.approx(0.5 + 0.5)
+
+
+def test_box_stats_quartiles_whiskers_outliers() -> None:
+    data = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 100.0]
+    b = box_stats(data)
+    # numpy linear percentiles: q1 = 3, median = 5, q3 = 7; IQR 4 -> fences -3 and 13
+    assert (b.q1, b.median, b.q3) == (3.0, 5.0, 7.0)
+    assert b.whisker_low == 1.0 and b.whisker_high == 8.0
+    assert b.outliers == (100.0,)
+    assert b.minimum == 1.0 and b.maximum == 100.0
+    with pytest.raises(MetricInputError):
+        box_stats([math.nan])

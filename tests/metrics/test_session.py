@@ -1,0 +1,204 @@
+"""SessionAnalyzer on synthetic event streams built from rehab_interfaces messages."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from rehab_interfaces.msg import (
+    ControllerStatus,
+    Note,
+    NoteArray,
+    RobotState,
+    SessionState,
+    Target,
+)
+from rehab_metrics.core.session import AnalyzerConfig, Scope, SessionAnalyzer
+
+RATE = 100.0
+PERIOD = 2.0
+
+
+def _stamp(msg, t: float) -> None:
+    msg.header.stamp.sec = int(math.floor(t))
+    msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9))
+
+
+def state(t: float, pos, inter=None, robot='elbow', names=('elbow',), sensors=None):
+    m = RobotState()
+    _stamp(m, t)
+    m.robot = robot
+    m.name = list(names)
+    m.position = [float(p) for p in pos]
+    m.velocity = [0.0] * len(names)
+    m.effort = [0.5] * len(names)
+    m.interaction = [float(x) for x in (inter if inter is not None else [0.0] * len(names))]
+    if sensors:
+        m.sensor_name = list(sensors)
+        m.sensor_value = [float(v) for v in sensors.values()]
+    return m
+
+
+def target(t: float, pos, segment=0, trial=0, active=True, names=('elbow',)):
+    m = Target()
+    _stamp(m, t)
+    m.name = list(names)
+    m.position = [float(p) for p in pos]
+    m.velocity = [0.0] * len(names)
+    m.acceleration = [0.0] * len(names)
+    m.active = active
+    m.segment = segment
+    m.trial = trial
+    return m
+
+
+def sup(t: float, st: int):
+    m = SessionState()
+    _stamp(m, t)
+    m.state = st
+    m.subject_id = 'S4'
+    return m
+
+
+def elbow_events(trial: int = 0, t0: float = 0.0, cycles: int = 3, offset: float = 0.1):
+    """Cycles of theta_d = 1 - cos(2 pi t / T); the patient lags by ``offset`` rad."""
+    ev = []
+    n = int(cycles * PERIOD * RATE)
+    for k in range(n):
+        t = t0 + k / RATE
+        u = (k / RATE) / PERIOD
+        ref = 1.0 - math.cos(2 * math.pi * u)
+        seg = int(math.floor(u + 1e-9))
+        ev.append(('target', t, target(t, [ref], segment=seg, trial=trial)))
+        st = ControllerStatus()
+        _stamp(st, t)
+        st.name = ['elbow']
+        st.assistance_effort = [0.3 * math.sin(2 * math.pi * u)]
+        ev.append(('controller/status', t, st))
+        ev.append(('robot_state', t, state(t, [ref - offset], [1.0], sensors={'f_e': 2.0})))
+    return ev
+
+
+def _metrics(records, scope):
+    return [r for r in records if r.scope is scope]
+
+
+def test_elbow_session_metrics_from_a_synthetic_stream() -> None:
+    events = elbow_events()
+    events.insert(0, ('supervisor/state', 0.0, sup(0.0, 3)))
+    events.append(('supervisor/state', 1.0, sup(1.0, 4)))
+    events.append(('supervisor/state', 1.5, sup(1.5, 3)))
+    events.sort(key=lambda e: e[1])
+    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.0))
+    records = an.feed_all(events) + an.finish()
+    # two CYCLE records while running (segments 0 -> 1 -> 2) and the last at the trial end
+    assert [r.index for r in _metrics(records, Scope.CYCLE)] == [0, 1, 2]
+    trial = _metrics(records, Scope.TRIAL)
+    assert len(trial) == 1
+    m = dict(zip(trial[0].names, trial[0].values, strict=True))
+    refs = np.array([1.0 - math.cos(2 * math.pi * (k / RATE) / PERIOD) for k in range(600)])
+    assert m['samples'] == 600
+    assert m['motor_function_index.elbow'] == pytest.approx(1.0 - 0.1 * 600 / refs.sum())
+    assert m['position_error_rms.elbow'] == pytest.approx(0.1)
+    assert m['position_error_rms_deg.elbow'] == pytest.approx(math.degrees(0.1))
+    assert m['rom_max.elbow'] == pytest.approx(refs.max() - 0.1)
+    # f_e = 2 N over the path: W = 2 N x (theta_last - theta_first) in N*rad
+    assert m['strength_index.f_e'] == 2.0
+    assert m['work_index.f_e'] == pytest.approx(2.0 * (refs[-1] - refs[0]))
+    assert m['assistance_count'] == 1
+    assert m['assistance_time'] == pytest.approx(0.5)
+    # cycle statistics: every cycle lags by 0.1 rad -> eq. 10 = 0.1, eq. 12-13 = 0
+    assert m['cycles'] == 3
+    assert m['cycle_rms_ref_vs_mean.elbow'] == pytest.approx(0.1, abs=1e-9)
+    assert m['cycle_sd_rms.elbow'] == pytest.approx(0.0, abs=1e-9)
+    # torque from controller/status: 0.3 sin over the cycle -> RMS 0.3 sqrt(50/101)
+    assert m['cycle_torque_rms.elbow'] == pytest.approx(0.3 * math.sqrt(50 / 101), rel=2e-2)
+    s = an.summary()
+    assert s['subject_id'] == 'S4'
+    assert s['trials'][0]['cycles']['torque_source'] == 'assistance'
+    assert s['session']['metrics']['assistance_count'] == 1
+
+
+def test_arrival_order_does_not_change_the_result() -> None:
+    events = elbow_events() + elbow_events(trial=1, t0=7.0)
+    shuffled = list(events)
+    rng = random.Random(1)
+    # Swap neighbours inside 0.2 s, as topics interleave differently live and in a bag
+    # (each topic keeps its own order).
+    for i in range(0, len(shuffled) - 6, 3):
+        if rng.random() < 0.5:
+            shuffled[i:i + 6] = sorted(shuffled[i:i + 6], key=lambda e: e[0] != 'robot_state')
+    a, b = SessionAnalyzer(), SessionAnalyzer()
+    a.feed_all(events)
+    b.feed_all(shuffled)
+    sa, sb = a.summary(), b.summary()
+    assert sa['trials'] == sb['trials'] and sa['session'] == sb['session']
+    assert len(sa['trials']) == 2
+    # summary() does not disturb the live analyzer: feeding on and finishing agrees
+    a.finish()
+    assert a.summary()['trials'] == sa['trials']
+
+
+def test_malformed_messages_are_rejected_and_counted() -> None:
+    an = SessionAnalyzer()
+    an.feed('target', 0.0, target(0.0, [0.5]))
+    bad = state(0.0, [0.1])
+    bad.position = [0.1, 0.2]            # two positions for one joint name
+    an.feed('robot_state', 0.0, bad)
+    nan = state(0.01, [math.nan])
+    an.feed('/station1/robot_state', 0.01, nan)
+    an.feed('/some/other_topic', 0.0, object())
+    s = an.summary()
+    assert s['input']['rejected'] == {'robot_state': 2}
+    assert 'position' in s['input']['reject_examples'][0]
+    assert s['input']['skipped_topics'] == {'/some/other_topic': 1}
+
+
+def test_inactive_targets_are_not_scored() -> None:
+    an = SessionAnalyzer()
+    for k in range(100):
+        t = k / RATE
+        an.feed('target', t, target(t, [1.0], active=k >= 50))
+        an.feed('robot_state', t, state(t, [0.0 if k < 50 else 1.0]))
+    s = an.summary()
+    assert s['trials'][0]['metrics']['samples'] == 50
+    assert s['trials'][0]['metrics']['motor_function_index.elbow'] == 1.0
+
+
+def test_note_game_stream_emits_note_records() -> None:
+    names = ('index', 'middle')
+    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.1))
+    notes = NoteArray()
+    _stamp(notes, 0.5)
+    for i, (time, lane, blocked) in enumerate([(1.0, 0, False), (2.0, 1, False),
+                                               (3.0, 0, True)]):
+        notes.notes.append(Note(id=i, time=time, lane=lane, target=0.06, hold=0.0,
+                                blocked=blocked))
+    t_start = 10.0   # the trial starts at stamp 10 s; Note.time is relative to it
+    records = []
+    for k in range(400):
+        t = t_start + k / RATE
+        rel = k / RATE
+        idx = 0.06 * max(0.0, 1.0 - abs(rel - 1.0) / 0.3)         # reaches note 0
+        mid = 0.03 * max(0.0, 1.0 - abs(rel - 2.0) / 0.3)         # falls short of note 1
+        push = 12.0 if 2.9 <= rel <= 3.1 else 0.0                 # blocked note 2
+        records += an.feed('target', t, target(t, [0.0, 0.0], names=names))
+        if k == 1:
+            _stamp(notes, t)
+            records += an.feed('notes', t, notes)
+        records += an.feed('robot_state', t, state(t, [idx, mid], [push, 0.0], robot='finger',
+                                                   names=names))
+    records += an.finish()
+    notes_rec = _metrics(records, Scope.NOTE)
+    assert [r.note.id for r in notes_rec] == [0, 1, 2]
+    assert [r.note.hit for r in notes_rec] == [True, False, False]
+    assert notes_rec[2].note.effort == pytest.approx(12.0 / 30.0)
+    assert notes_rec[2].note.individuation == pytest.approx(0.0)
+    s = an.summary()
+    assert s['session']['metrics']['success_rate'] == pytest.approx(0.5)
+    assert s['session']['metrics']['notes_blocked'] == 1
+    assert s['success_curve'] == [[t_start + 1.0, 1.0], [t_start + 2.0, 0.5]]
+    assert s['joint_unit'] == 'm'
