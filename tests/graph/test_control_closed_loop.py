@@ -63,7 +63,8 @@ def run_session(graph: Graph, ros: RosClient, robot: str, controller: str, patie
 
 
 def test_elbow_free_regressor_tracks_the_sinusoid(graph: Graph, ros: RosClient) -> None:
-    """Seed 000: theta_ach 2.09 rad, T_c shortened from 20 s to 4 s, healthy patient."""
+    """Seed 000 sinusoid shortened (1.5 rad in 4 s instead of 2.09 rad in 20 s), healthy
+    patient, passive mode (the robot leads; measured max error about 4 deg)."""
     s = run_session(graph, ros, 'elbow', 'free_regressor', 'healthy',
                     {'kind': 'sinusoid', 'amplitude': [1.5], 'completion_time': 4.0},
                     SessionState.MODE_PASSIVE)
@@ -96,11 +97,14 @@ def test_rehabroby_admittance_dob_tracks_min_jerk(graph: Graph, ros: RosClient) 
 
 
 def test_lowerlimb_exp_impedance_tracks_a_knee_move(graph: Graph, ros: RosClient) -> None:
-    """Seed 004: knee flexion 0 -> 0.8 rad by minimum jerk with controller B's law."""
+    """Seed 004: hip/knee/ankle moved by minimum jerk with controller B's law (relaxed)."""
     s = run_session(graph, ros, 'lowerlimb', 'exp_impedance', 'relaxed',
                     {'kind': 'min_jerk', 'end': [0.3, 0.8, 0.2], 'duration': 3.0},
                     SessionState.MODE_ACTIVE_ASSIST,
-                    controller_params={'gains.max_error': [0.07, 0.05, 0.05]})
+                    controller_params={'gains.max_error': [0.07, 0.05, 0.05]},
+                    # Start seated with the shank hanging: zero effort before the session
+                    # (IDLE/READY are transparent) must not let the leg fall.
+                    sim_params={'initial_position': [0.0, 1.5, 0.0]})
     err = s.max_error()
     assert np.all(err < 0.1), err
     assert 'K1[1]' in s.running()[-1].parameter_name

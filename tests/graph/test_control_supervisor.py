@@ -12,12 +12,12 @@ import math
 from typing import Any
 
 import numpy as np
+from std_srvs.srv import Trigger
 from test_control_plant import LockstepPlant
 
 from rehab_interfaces.msg import SessionState
 from rehab_interfaces.srv import SetMode, StartSession
 from rehab_sim import contract
-from std_srvs.srv import Trigger
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
 
@@ -119,7 +119,7 @@ def test_relaxed_patient_is_assisted_at_checks_and_returns(graph: Graph, ros: Ro
     eff = np.array([e[0] for e in plant.log.effort])
     assert np.max(np.abs(np.diff(eff))) < 0.1 * 1.2
     # While assisting the deviation falls back below epsilon.
-    for a, b in episodes:
+    for _a, b in episodes:
         i = plant.log.t.index(b)
         assert abs(plant.log.target[i][0] - plant.log.position[i][0]) < math.radians(1.5)
 

@@ -6,7 +6,7 @@ def test_probe(graph, ros):
     mode = int(os.environ.get('PMODE', '1'))
     cp = eval(os.environ.get('PCP', '{}'))
     s = run_session(graph, ros, os.environ.get('PROBOT','elbow'), os.environ.get('PCTRL','free_regressor'), os.environ.get('PPAT','healthy'),
-                    eval(os.environ.get('PTRAJ', "{'kind': 'sinusoid', 'amplitude': [1.5], 'completion_time': 4.0}")), mode, controller_params=cp)
+                    eval(os.environ.get('PTRAJ', "{'kind': 'sinusoid', 'amplitude': [1.5], 'completion_time': 4.0}")), mode, controller_params=cp, sim_params=eval(os.environ.get('PSIM','{}')))
     run = s.running()
     e = np.array([r.error for r in run])
     for i in range(0, len(run), 10):

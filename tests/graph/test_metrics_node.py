@@ -7,9 +7,9 @@ import json
 import math
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from rehab_interfaces.msg import Metrics, Note, NoteArray, NoteResult, RobotState, Target
 from rehab_interfaces.srv import Summary
-
 from rehab_metrics.core.session import SessionAnalyzer
 from rehab_sim import contract
 from tests.metrics.test_session import _stamp, state, target
@@ -76,7 +76,7 @@ def test_live_metrics_equal_offline(graph: Graph, ros: RosClient) -> None:
         live.update(summary())
         return live['input']['received'].get('robot_state', 0) == n_states
 
-    ros.spin_until(all_received, timeouts.SESSION, 'the metrics node to receive every state')
+    ros.spin_until(all_received, timeouts.NODE_START, 'the metrics node to receive every state')
     offline = SessionAnalyzer()
     offline.feed_all((topic, 0.0, msg) for topic, msg in stream)
     expected = offline.summary()

@@ -23,7 +23,6 @@ TYPES = {
 
 
 def _events() -> list:
-    # stamps start after 0: a zero stamp would fall back to the (different) log time
     ev = elbow_events(t0=0.25, cycles=3) + elbow_events(trial=1, t0=7.0, cycles=3, offset=0.2)
     ev += [('supervisor/state', 0.5, sup(0.5, 3)), ('supervisor/state', 1.0, sup(1.0, 4)),
            ('supervisor/state', 2.0, sup(2.0, 3))]

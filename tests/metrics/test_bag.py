@@ -441,6 +441,12 @@ def test_bad_input_names_the_file(tmp_path: Path) -> None:
     tiny.write_bytes(b'\x89MCA')
     with pytest.raises(BagError, match='tiny.mcap.*too short'):
         BagReader(tiny)
+    cut_header = tmp_path / 'cut_header.mcap'
+    good = tmp_path / 'good'
+    write_bag(good, sample_messages()[:2])
+    cut_header.write_bytes((good / 'good_0.mcap').read_bytes()[:20])
+    with pytest.raises(BagError, match='cut_header.mcap.*truncated inside its MCAP header'):
+        BagReader(cut_header)
     headless = tmp_path / 'headless.mcap'
     headless.write_bytes(bagmod.MCAP_MAGIC + b'\x05' + (4).to_bytes(8, 'little') + b'abcd')
     with pytest.raises(BagError, match='headless.mcap.*no header'):

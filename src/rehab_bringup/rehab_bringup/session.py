@@ -153,12 +153,15 @@ class Runner:
         self.client: Any = None
         self.group: Any = None
         self.results: list[dict[str, Any]] = []
+        self.pre_start_resets: list[str] = []
 
     # -- life cycle -------------------------------------------------------------------------
     def open(self) -> None:
         from rehab_bringup.client import GraphClient
 
-        self.client = GraphClient(self.domain_id, self.namespace)
+        space = str((self.protocol.data['trajectory'].get('params') or {}).get('space', 'joint'))
+        self.client = GraphClient(self.domain_id, self.namespace,
+                                  watch_state=not self.lockstep, task_error=space == 'task')
 
     def close(self) -> None:
         if self.group is not None:
@@ -197,6 +200,8 @@ class Runner:
             'bag': str(Path('bag') / trial.label), 'status': 'running', 'metrics': {},
         }
         specs = self.graph(trial)
+        self.pre_start_resets = []
+        result['pre_start_resets'] = self.pre_start_resets
         self.group = ProcessGroup(self.domain_id, self.dir / 'logs' / trial.label,
                                   str(self.dir), self.namespace)
         try:
@@ -206,6 +211,8 @@ class Runner:
             result['summary'] = summary
             metrics = trial_metrics(summary)
             metrics.setdefault('assistance_count', float(watch.assistance_count))
+            for k, v in watch.task_metrics().items():
+                metrics[k] = v
             for k, v in watch.controller_parameters.items():
                 metrics[f'controller.{k}'] = v
             metrics['runner.sim_time'] = float(watch.elapsed)
@@ -269,9 +276,18 @@ class Runner:
                     i.node_name == 'recorder' and i.node_namespace == rec_ns
                     for i in c.node.get_subscriptions_info_by_topic(c.resolve('robot_state'))),
                     STARTUP_TIMEOUT, 'the recorder to subscribe to robot_state', check)
-            c.spin_until(lambda: c.watch.supervisor_state in (STATE_READY, STATE_DONE)
-                         or c.watch.supervisor_state == 0 and c.watch.robot_ticks > 0,
-                         READY_TIMEOUT, 'the supervisor to be READY', check)
+            self._wait_ready(trial, 'the supervisor to be READY')
+            if trial.config['trials'].get('reset', True):
+                # Tick 0 at the start of the exercise: the idle ticks before start_session
+                # depend on wall-clock timing; a reset makes the trial deterministic and puts
+                # scheduled disturbances (sim time since reset) on the session clock.
+                sim_reset = c.find_service('sim', 'reset')
+                if sim_reset:
+                    res = c.call(Trigger, sim_reset, timeout=CALL_TIMEOUT, check=check)
+                    if not res.success:
+                        raise SessionError(f'sim reset refused: {res.message}')
+                    c.watch.sim_time = math.nan
+                    self._wait_ready(trial, 'the supervisor to be READY after the sim reset')
             req = StartSession.Request()
             req.session_id = self.session_id
             req.protocol = self.protocol.id
@@ -289,6 +305,8 @@ class Runner:
                 while time.monotonic() < end:
                     c.spin_once(0.05)
             c.watch.start_sim_time = c.watch.sim_time
+            if math.isnan(c.watch.start_sim_time):
+                c.watch.start_sim_time = 0.0
             self._wait_end(trial, t0)
             if stop_srv:
                 try:
@@ -305,6 +323,35 @@ class Runner:
         except TimeoutError as exc:
             raise SessionError(f'{exc}{self._log_hint()}') from exc
         return summary, c.watch
+
+    def _wait_ready(self, trial: TrialPlan, what: str) -> None:
+        """Wait for READY; an e-stop latched before the exercise started (e.g. a node that
+        was slow to come up) is reset through the supervisor, at most a few times."""
+        from std_srvs.srv import Trigger
+
+        c = self.client
+        deadline = time.monotonic() + READY_TIMEOUT
+        resets = 0
+        while c.watch.supervisor_state != STATE_READY:
+            self._check_alive()
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'timed out after {READY_TIMEOUT:.0f} s waiting for {what} '
+                                   f'(state {STATE_NAMES.get(c.watch.supervisor_state, "?")}: '
+                                   f'{c.watch.supervisor_reason})')
+            if c.watch.supervisor_state in (STATE_ESTOP, STATE_FAULT, STATE_DONE) and resets < 5:
+                name = c.find_service('supervisor', 'reset')
+                if name:
+                    resets += 1
+                    self.pre_start_resets.append(c.watch.supervisor_reason)
+                    self.progress.message(f'  {trial.label}: supervisor '
+                                          f'{STATE_NAMES[c.watch.supervisor_state]} before the '
+                                          f'start ({c.watch.supervisor_reason}); resetting')
+                    c.call(Trigger, name, timeout=CALL_TIMEOUT, check=self._check_alive)
+                    end = time.monotonic() + 0.5
+                    while time.monotonic() < end:
+                        c.spin_once(0.05)
+                    continue
+            c.spin_once(0.05)
 
     def _log_hint(self) -> str:
         if self.group is None:

@@ -496,9 +496,12 @@ def _normalise(src: Source, data: dict[str, Any], robots: Mapping[str, RobotConf
     if not isinstance(tr, dict):
         raise src.error('trials', 'must be a mapping {duration, conditions, repetitions}')
     for k in tr:
-        if k not in ('duration', 'conditions', 'repetitions', 'timeout_factor', 'settle'):
+        if k not in ('duration', 'conditions', 'repetitions', 'timeout_factor', 'settle',
+                     'reset'):
             raise src.error(f'trials.{k}', 'unknown key; valid: duration, conditions, '
-                            'repetitions, timeout_factor, settle')
+                            'repetitions, timeout_factor, settle, reset')
+    if not isinstance(tr.get('reset', True), bool):
+        raise src.error('trials.reset', 'must be true or false')
     tr['duration'] = _number(src, 'trials.duration', tr.get('duration'), 0.01, 1e5)
     tr['repetitions'] = int(_number(src, 'trials.repetitions', tr.get('repetitions', 1), 1,
                                     1000, integer=True))

@@ -52,6 +52,8 @@ from rehab_sim import contract
 from rehab_sim.ros_util import StartupError, run_node
 
 _SAFE = (State.ESTOP, State.FAULT)
+#: States with a session under way: staleness and lost nodes e-stop only here.
+_ACTIVE = (State.RUNNING, State.ASSISTING, State.PAUSED)
 
 
 class SupervisorNode(Node):
@@ -76,6 +78,8 @@ class SupervisorNode(Node):
             self, 'stale_timeout', 0.1, 'real-time: max wall age of robot_state/command, s'))
         self.lockstep_stale_timeout = float(declare_value(
             self, 'lockstep_stale_timeout', 2.0, 'lock-step: max wall age of data, s'))
+        self.dead_confirm = float(declare_value(
+            self, 'dead_confirm', 0.05, 'lost liveliness counts once the data is this old, s'))
         self.require_controller = bool(declare_value(
             self, 'require_controller', True, 'READY needs an effort_command publisher'))
         self.state_rate = float(declare_value(self, 'state_rate', 10.0,
@@ -87,6 +91,7 @@ class SupervisorNode(Node):
         checks = {'position_margin': (pos_margin, 0.0, 1.0),
                   'velocity_factor': (vel_factor, 1.0, 10.0),
                   'effort_factor': (eff_factor, 1.0, 10.0),
+                  'dead_confirm': (self.dead_confirm, 0.0, 10.0),
                   'stale_timeout': (self.stale_timeout, 0.001, 60.0),
                   'lockstep_stale_timeout': (self.lockstep_stale_timeout, 0.001, 600.0),
                   'state_rate': (self.state_rate, 0.1, 1000.0)}
@@ -114,6 +119,7 @@ class SupervisorNode(Node):
         self.seen_active_target = False
         self.alive: dict[str, int] = {'robot_state': 0, 'effort_command': 0}
         self.ever_alive: dict[str, bool] = {'robot_state': False, 'effort_command': False}
+        self.suspect: dict[str, str] = {}
         self.rejected = 0
         self.last_publish_wall = 0.0
         self.last_diag_wall = 0.0
@@ -192,14 +198,32 @@ class SupervisorNode(Node):
     # -- inputs ---------------------------------------------------------------------------
 
     def _on_liveliness(self, topic: str, info: Any) -> None:
+        """A control publisher lost its liveliness (lease 200 ms) or left the graph.
+
+        Confirmed by the data itself: the stream must also have gone quiet for
+        ``dead_confirm`` (a process starved by a loaded machine can miss a lease while its
+        data still flows). Acted on only while a session is under way; before and after
+        one no effort is applied and READY / start_session need the publishers alive.
+        """
         alive = int(info.alive_count)
         before = self.alive[topic]
         self.alive[topic] = alive
         if alive > 0:
             self.ever_alive[topic] = True
-        if before > 0 and alive == 0:
+            self.suspect.pop(topic, None)
+        elif before > 0:
             lost = 'lost liveliness' if int(info.not_alive_count) > 0 else 'left the graph'
-            self._estop(f'{topic} publisher {lost} (node died or hung)')
+            self.suspect[topic] = f'{topic} publisher {lost} (node died or hung)'
+            self.get_logger().warning(self.suspect[topic])
+            self._confirm_dead(time.monotonic())
+
+    def _confirm_dead(self, now: float) -> None:
+        if self.sup.state not in _ACTIVE:
+            return
+        for topic, reason in list(self.suspect.items()):
+            if self.watchdog.age(topic, now) > self.dead_confirm:
+                self._estop(reason)
+                self.suspect.pop(topic, None)
 
     def _on_state(self, msg: RobotState) -> None:
         now = time.monotonic()
@@ -279,22 +303,37 @@ class SupervisorNode(Node):
 
     def _on_wall_tick(self) -> None:
         now = time.monotonic()
-        if self.sup.state not in _SAFE:
+        self._confirm_dead(now)
+        for topic in ('robot_state', 'effort_command'):
+            count = self.count_publishers(topic)
+            if count > 0:
+                self.ever_alive[topic] = True
+                if 'disappeared' in self.suspect.get(topic, ''):
+                    self.suspect.pop(topic)
+            elif self.ever_alive[topic]:
+                self.ever_alive[topic] = False
+                self.suspect[topic] = f'{topic} publisher disappeared from the graph'
+        if self.sup.state in _ACTIVE:
             stale = self.watchdog.stale(now)
             if stale:
                 self._estop('stale data: ' + '; '.join(stale))
-            for topic in ('robot_state', 'effort_command'):
-                count = self.count_publishers(topic)
-                if count > 0:
-                    self.ever_alive[topic] = True
-                elif self.ever_alive[topic] and self.sup.state not in _SAFE:
-                    self._estop(f'{topic} publisher disappeared from the graph')
-                    self.ever_alive[topic] = False
         self._auto_transitions(now)
         if now - self.last_publish_wall >= 1.0 / self.state_rate:
             self._publish_state()
         if now - self.last_diag_wall >= 1.0:
             self._publish_diagnostics(now)
+
+    def _control_alive(self, now: float) -> str:
+        """Why the control loop is not fit to start a session ('' = it is)."""
+        if self.suspect:
+            return '; '.join(self.suspect.values())
+        if not self._fresh(now):
+            return 'no fresh robot_state'
+        if self.require_controller and (
+                self.count_publishers(contract.EFFORT_COMMAND) == 0
+                or self.watchdog.age('effort_command', now) > 1.0):
+            return 'no controller answering (effort_command)'
+        return ''
 
     def _fresh(self, now: float) -> bool:
         limit = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
@@ -306,12 +345,9 @@ class SupervisorNode(Node):
             self._event(Event.INITIALIZE, 'robot data flowing: start position recorded')
         elif s.state is State.INITIALIZING and self.last_state is not None:
             rest = robot_at_rest(self.last_state.velocity, self.cfg.rest_velocity)
-            ctrl = (not self.require_controller
-                    or (self.count_publishers(contract.EFFORT_COMMAND) > 0
-                        and self.watchdog.age('effort_command', now) <= 1.0))
             safe = not check_limits(self.limits, self.last_state.position,
                                     self.last_state.velocity)
-            if rest and ctrl and safe and self._fresh(now):
+            if rest and safe and not self._control_alive(now):
                 self._event(Event.INITIALIZED, 'robot at rest within its limits, controller up')
 
     def _publish_diagnostics(self, now: float) -> None:
@@ -392,6 +428,11 @@ class SupervisorNode(Node):
         except ValueError:
             res.success = False
             res.message = f'unknown mode {req.mode}; valid: 0, 1, 2'
+            return res
+        why = self._control_alive(time.monotonic())
+        if self.sup.state is State.READY and why:
+            res.success, res.message = False, f'start refused: {why}'
+            self.get_logger().warning(res.message)
             return res
         if self.sup.state is State.READY:
             self.session = {'session_id': req.session_id, 'protocol': req.protocol,

@@ -683,11 +683,14 @@ class _Scan:
                 if not head:
                     self.error = 'file ends without footer'
                     return
+                opcode = head[0] if head else 0
+                length = int.from_bytes(head[1:], 'little') if len(head) == 9 else 0
+                if first and (len(head) < 9 or length > size - self.good_end - 9):
+                    raise BagError(f'{self.path}: truncated inside its MCAP header record; '
+                                   'nothing to recover')
                 if len(head) < 9:
                     self.error = f'truncated record header at byte {self.good_end}'
                     return
-                opcode = head[0]
-                length = int.from_bytes(head[1:], 'little')
                 if length > size - self.good_end - 9:
                     self.error = (f'record (opcode 0x{opcode:02x}) at byte {self.good_end} '
                                   f'runs past the end of the file')

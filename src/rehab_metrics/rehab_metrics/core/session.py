@@ -8,9 +8,11 @@ Ordering. Live, the node sees each topic in publication order but topics interle
 arrival; a bag interleaves them by the recorder's receive time. So that both give the same
 answer, events are processed in the order of their *header stamps* (ties: supervisor state,
 notes, controller status, target, robot state, then arrival): each event waits in a reorder
-buffer until the newest stamp seen is ``reorder_horizon`` seconds later. An event that comes
-later than that is dropped and counted as ``late``. A message whose stamp is zero uses the
-event time given with it.
+buffer until the newest stamp seen, and the newest stamp of each per-tick stream
+(robot_state, target), are ``reorder_horizon`` seconds later (a stalled stream holds the
+rest back at most ``max_wait``). An event that comes later than that is dropped and counted
+as ``late``. Stamps are taken as they are (the event time given with a message is not used
+for ordering: live it is the node clock, offline the recorder's wall clock).
 
 Pairing. A robot_state sample at stamp t is paired with the latest target (and controller
 status) stamped at or before t; in lock-step the trajectory answers the state of tick k with
@@ -127,6 +129,8 @@ class AnalyzerConfig:
 
     reorder_horizon: float = _p(0.5, 'events are processed in stamp order once the newest '
                                 'stamp is this much later', 's', (0.0, 60.0))
+    max_wait: float = _p(5.0, 'a stalled robot_state or target stream holds the other '
+                         'topics back at most this long (stamp time)', 's', (0.0, 600.0))
     cycle_period: float = _p(0.0, 'known cycle period; 0 = cut cycles where Target.segment '
                              'changes', 's', (0.0, 1e6))
     min_cycle_fraction: float = _p(0.5, 'cycles shorter than this fraction of the median '
@@ -245,13 +249,15 @@ class _StatusEv:
     assistance: FloatArray
 
 
-def _stamp(msg: Any, fallback: float) -> float:
+def _stamp(msg: Any) -> float:
     try:
         st = msg.header.stamp
         t = float(st.sec) + float(st.nanosec) * 1e-9
     except AttributeError as exc:
         raise MalformedMessageError(f'no header.stamp ({exc})') from exc
-    return t if t != 0.0 else fallback
+    # The stamp is used as is, even 0 (tick 0 of a sim clock): falling back to the receive
+    # time would mix clocks (sim stamps, wall-clock bag log times) and differ live/offline.
+    return t
 
 
 def _arr(msg: Any, name: str, n: int | None, allow_empty: bool = False) -> FloatArray:
@@ -275,8 +281,8 @@ def _names(msg: Any, attr: str = 'name') -> tuple[str, ...]:
         raise MalformedMessageError(f'field {attr!r} unreadable ({exc})') from exc
 
 
-def _parse(kind: Kind, msg: Any, fallback: float) -> Any:
-    t = _stamp(msg, fallback)
+def _parse(kind: Kind, msg: Any) -> Any:
+    t = _stamp(msg)
     if kind is Kind.ROBOT_STATE:
         names = _names(msg)
         if not names:
@@ -365,6 +371,10 @@ class SessionAnalyzer:
         self._heap: list[tuple[float, int, int, Any]] = []
         self._seq = 0
         self._newest = -math.inf
+        # Both per-tick streams are always waited for: without targets nothing is scored,
+        # so holding states back (at most max_wait) costs nothing.
+        self._newest_tick: dict[Kind, float] = {Kind.ROBOT_STATE: -math.inf,
+                                                Kind.TARGET: -math.inf}
         self._released = -math.inf
         self.received: dict[str, int] = {}
         self.rejected: dict[str, int] = {}
@@ -398,7 +408,8 @@ class SessionAnalyzer:
 
     # --- input ----------------------------------------------------------------------------
     def feed(self, topic: str, time_s: float, msg: Any) -> list[Record]:
-        """Take one event; ``time_s`` is the receive/log time (s), used for zero stamps."""
+        """Take one event. ``time_s`` is its receive / log time (s); it is not used for the
+        metrics (stamps order everything) and only kept in the API for the callers' sake."""
         if self.finished:
             raise RuntimeError('the analyzer has finished; build a new one for more data')
         kind = classify_topic(topic)
@@ -409,7 +420,7 @@ class SessionAnalyzer:
         key = kind.name.lower()
         self.received[key] = self.received.get(key, 0) + 1
         try:
-            ev = _parse(kind, msg, float(time_s))
+            ev = _parse(kind, msg)
         except (MalformedMessageError, MetricInputError) as exc:
             self.rejected[key] = self.rejected.get(key, 0) + 1
             if len(self.reject_examples) < 20:
@@ -421,7 +432,14 @@ class SessionAnalyzer:
         heapq.heappush(self._heap, (ev.t, int(kind), self._seq, ev))
         self._seq += 1
         self._newest = max(self._newest, ev.t)
-        return self._release(self._newest - self.config.reorder_horizon)
+        if kind in (Kind.ROBOT_STATE, Kind.TARGET):
+            self._newest_tick[kind] = max(self._newest_tick[kind], ev.t)
+        # Watermark: both per-tick streams must have reached a stamp before
+        # it is processed (a burst of states must wait for its targets), but a stream that
+        # stalls holds the others back at most ``max_wait``.
+        upto = min([self._newest, *self._newest_tick.values()]) - self.config.reorder_horizon
+        upto = max(upto, self._newest - self.config.max_wait)
+        return self._release(upto)
 
     def feed_all(self, events: Iterable[tuple[str, float, Any]]) -> list[Record]:
         out: list[Record] = []

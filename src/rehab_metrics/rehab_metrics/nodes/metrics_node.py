@@ -21,6 +21,7 @@ import json
 from typing import Any
 
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from rehab_interfaces.msg import (
     ControllerStatus,
@@ -43,6 +44,16 @@ from rehab_sim.ros_util import StartupError, declare_config, run_node
 DEPTH = 1000
 
 
+def _observer_qos() -> QoSProfile:
+    """QoS of the per-tick topics as an observer: reliable and deep like
+    ``contract.control_qos`` but without its liveliness lease, so that any publisher (a
+    driver, a replayer, a tool) matches; the supervisor, not the metrics, watches liveliness.
+    """
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)
+
+
 class MetricsNode(Node):
     """Thin shell: messages -> SessionAnalyzer -> Metrics / NoteResult / Summary."""
 
@@ -63,8 +74,8 @@ class MetricsNode(Node):
         self.pub_notes = self.create_publisher(NoteResult, contract.NOTE_RESULT,
                                                contract.status_qos(100))
         subs: list[tuple[Any, str, Any]] = [
-            (RobotState, contract.ROBOT_STATE, contract.control_qos(DEPTH)),
-            (Target, contract.TARGET, contract.control_qos(DEPTH)),
+            (RobotState, contract.ROBOT_STATE, _observer_qos()),
+            (Target, contract.TARGET, _observer_qos()),
             (NoteArray, contract.NOTES, contract.status_qos(100)),
             (SessionState, contract.SUPERVISOR_STATE, contract.latched_qos()),
             (ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos(DEPTH)),
@@ -126,21 +137,8 @@ class MetricsNode(Node):
                             f'note(s), {sum(summary["input"]["rejected"].values())} rejected')
         return response
 
-    def finish(self) -> None:
-        """Close the session on shutdown and publish the last records (best effort)."""
-        try:
-            self._publish(self.analyzer.finish())
-        except Exception as exc:  # noqa: BLE001 - shutting down anyway
-            self.get_logger().warning(f'final metrics not published: {exc}')
-
-
-def _shutdown(node: Node) -> None:
-    if isinstance(node, MetricsNode):
-        node.finish()
-
-
 def main(args: list[str] | None = None) -> int:
-    return run_node(MetricsNode, args, on_shutdown=_shutdown)
+    return run_node(MetricsNode, args)
 
 
 if __name__ == '__main__':

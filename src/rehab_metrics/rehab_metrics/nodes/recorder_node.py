@@ -24,6 +24,7 @@ import importlib
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -200,12 +201,17 @@ class RecorderNode(Node):
                 continue
             qos = request_qos([i.qos_profile for i in infos], self.config.queue_depth)
             self._subs[topic] = self.create_subscription(
-                cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+                cls, topic, self._callback(topic), qos, raw=True)
             self.get_logger().info(f'recording {topic} [{msgtype}]')
 
     def _refuse(self, topic: str, why: str) -> None:
         self._refused.add(topic)
         self.get_logger().warning(f'{topic} {why}')
+
+    def _callback(self, topic: str) -> Callable[[bytes], None]:
+        def on_message(data: bytes) -> None:
+            self._on_message(topic, data)
+        return on_message
 
     def _on_message(self, topic: str, data: bytes) -> None:
         writer = self.writer

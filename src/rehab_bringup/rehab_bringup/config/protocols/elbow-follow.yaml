@@ -28,7 +28,7 @@ trials:
 expect:
   - check: position_error_rms.elbow[follows=1] < position_error_rms.elbow[follows=0]
     why: the joint stays closer to the rehabilitation trajectory when the subject follows
-  - check: motor_power.elbow[follows=1] < motor_power.elbow[follows=0]
+  - check: effort_rms.elbow[follows=1] < effort_rms.elbow[follows=0]
     why: the motor provides less power when the subject follows
 short:
   trajectory.params.completion_time: 8.0

@@ -26,7 +26,7 @@ trials:
       vars: {Q: 4}
       set: {controller.gains.imp_stiffness: [4.0]}
 expect:
-  - check: motor_power.elbow[Q=4] > motor_power.elbow[Q=1]
+  - check: effort_rms.elbow[Q=4] > effort_rms.elbow[Q=1]
     why: high impedance, high assistive motor power (Fig. 8)
   - check: position_error_rms.elbow[Q=4] < position_error_rms.elbow[Q=1]
     why: a stiffer impedance trajectory yields less to the arm's weight

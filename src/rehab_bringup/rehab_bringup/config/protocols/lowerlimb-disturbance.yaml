@@ -21,6 +21,7 @@ patient:
   subjects: 1
   seed: 0
 sim:
+  initial_position: [0.703, 0.097, 0.0]   # the fixed posture of seed 004 sec. 4.5
   disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 10.0, start: 1.0, ramp: 1.0,
                   hold: 1.0}]
 trials:

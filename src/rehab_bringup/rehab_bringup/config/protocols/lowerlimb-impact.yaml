@@ -19,6 +19,7 @@ patient:
   subjects: 1
   seed: 0
 sim:
+  initial_position: [0.703, 0.097, 0.0]   # the fixed posture of seed 004 sec. 4.5
   # A short hard blow at the foot, mapped to the three joints (N*m): enough to exceed the
   # knee and ankle torque limits.
   disturbance:

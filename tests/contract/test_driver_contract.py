@@ -1,0 +1,160 @@
+"""The driver contract (docs/driver_contract.md), runnable against any driver executable.
+
+Set ``REHAB_DRIVER`` / ``REHAB_DRIVER_PARAMS`` (see conftest.py). The suite only uses the
+contract's topics, services and QoS: nothing simulator specific.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+
+from rehab_interfaces.msg import EffortCommand, RobotState, SessionState
+from rehab_sim import contract
+from rehab_sim.core.robots import RobotSpec, get_robot
+from tests.support import timeouts
+from tests.support.ros_harness import Graph, NodeProcess, RosClient
+
+pytestmark = pytest.mark.graph
+
+WATCHDOG, LIMIT, ESTOP, REJECTED, FAULT = 1, 2, 4, 8, 16
+
+
+class Loop:
+    """A test-side controller: answers every state with ``self.effort`` (None: silence)."""
+
+    def __init__(self, ros: RosClient) -> None:
+        self.ros = ros
+        self.effort: list[float] | None = None
+        self.mangle: Any = None
+        self.states: list[RobotState] = []
+        self.pub = ros.node.create_publisher(EffortCommand, contract.EFFORT_COMMAND,
+                                             contract.control_qos())
+        ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._on,
+                                     contract.control_qos(100))
+
+    def _on(self, s: RobotState) -> None:
+        self.states.append(s)
+        if self.effort is None:
+            return
+        cmd = EffortCommand(header=s.header, tick=s.tick, name=list(s.name),
+                            effort=list(self.effort), controller='contract_test')
+        if self.mangle is not None:
+            cmd = self.mangle(cmd)
+            self.mangle = None
+        self.pub.publish(cmd)
+
+    def wait(self, predicate: Any, what: str, timeout: float = timeouts.MESSAGE) -> RobotState:
+        n0 = len(self.states)
+        self.ros.spin_until(lambda: any(predicate(s) for s in self.states[n0:]), timeout, what)
+        return next(s for s in self.states[n0:] if predicate(s))
+
+    def next_states(self, count: int) -> list[RobotState]:
+        n0 = len(self.states)
+        self.ros.spin_until(lambda: len(self.states) >= n0 + count, timeouts.MESSAGE,
+                            f'{count} states')
+        return self.states[n0:n0 + count]
+
+
+def _start(graph: Graph, ros: RosClient, driver: tuple[str, dict[str, Any]]
+           ) -> tuple[NodeProcess, Loop, RobotSpec]:
+    exe, params = driver
+    loop = Loop(ros)
+    proc = graph.start(exe, name='driver', params=params)
+    first = loop.wait(lambda s: True, 'the first robot_state', timeouts.NODE_START)
+    return proc, loop, get_robot(first.robot)
+
+
+def _small(robot: RobotSpec) -> list[float]:
+    return [0.05 * lim for lim in robot.effort_limit]
+
+
+def test_state_is_consistent_and_published_at_the_control_rate(
+        graph: Graph, ros: RosClient, driver: tuple[str, dict[str, Any]]) -> None:
+    joints = ros.collector(JointState, contract.JOINT_STATES, contract.control_qos())
+    wrench = ros.collector(WrenchStamped, contract.INTERACTION_WRENCH, contract.control_qos())
+    diag = ros.collector(DiagnosticArray, contract.DIAGNOSTICS)
+    proc, loop, robot = _start(graph, ros, driver)
+    loop.effort = _small(robot)
+    states = loop.next_states(200)
+    n = robot.n_joints
+    for s in states:
+        assert list(s.name) == list(robot.joint_names)
+        for field in ('position', 'velocity', 'effort', 'interaction'):
+            values = getattr(s, field)
+            assert len(values) == n and all(math.isfinite(v) for v in values), field
+        assert len(s.sensor_value) == len(s.sensor_name)
+        assert len(s.task_position) == len(s.task_name) == len(s.task_velocity)
+        assert all(abs(e) <= lim + 1e-9 for e, lim in zip(s.effort, robot.effort_limit,
+                                                          strict=True))
+    ticks = [s.tick for s in states]
+    assert all(b > a for a, b in zip(ticks, ticks[1:], strict=False))
+    stamps = [s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec for s in states]
+    period = 1.0 / robot.control_rate
+    # On average never faster than the control rate; slower only by overruns (load).
+    assert (stamps[-1] - stamps[0]) / (ticks[-1] - ticks[0]) >= 0.95 * period
+    ros.spin_until(lambda: joints and wrench, timeouts.MESSAGE, 'joint_states, wrench')
+    assert list(joints[-1].name) == list(robot.joint_names)
+    ros.spin_until(lambda: diag, 2 * timeouts.MESSAGE, '/diagnostics')
+    keys = {kv.key for st in diag[-1].status for kv in st.values}
+    assert {'achieved_rate', 'overruns', 'rejected_commands', 'watchdog_trips'} <= keys
+    assert proc.stop() == 0
+
+
+def test_no_command_means_safe_damping_and_command_is_applied(
+        graph: Graph, ros: RosClient, driver: tuple[str, dict[str, Any]]) -> None:
+    proc, loop, robot = _start(graph, ros, driver)
+    s = loop.wait(lambda s: s.status & WATCHDOG, 'STATUS_WATCHDOG without a controller')
+    assert all(e * v <= 1e-12 for e, v in zip(s.effort, s.velocity, strict=True))
+    loop.effort = _small(robot)
+    s = loop.wait(lambda s: not s.status & WATCHDOG and list(s.effort) == pytest.approx(
+        _small(robot)), 'the commanded effort applied')
+    loop.effort = None    # the controller dies
+    trip = loop.wait(lambda s: s.status & WATCHDOG, 'the watchdog after commands stop')
+    assert trip.watchdog_trips >= 1
+
+
+def test_limits_and_rejections(graph: Graph, ros: RosClient,
+                               driver: tuple[str, dict[str, Any]]) -> None:
+    proc, loop, robot = _start(graph, ros, driver)
+    loop.effort = [1e6] * robot.n_joints
+    s = loop.wait(lambda s: s.status & LIMIT and not s.status & WATCHDOG, 'STATUS_LIMIT')
+    assert all(abs(e) <= lim + 1e-9 for e, lim in zip(s.effort, robot.effort_limit,
+                                                      strict=True))
+    loop.effort = _small(robot)
+    for mangle in (lambda c: EffortCommand(header=c.header, tick=c.tick, name=['nope'],
+                                           effort=c.effort),
+                   lambda c: EffortCommand(header=c.header, tick=c.tick, name=c.name,
+                                           effort=[math.nan] * len(c.name)),
+                   lambda c: EffortCommand(header=c.header, tick=c.tick, name=c.name,
+                                           effort=list(c.effort) + [0.0])):
+        before = loop.states[-1].commands_rejected
+        loop.mangle = mangle
+        s = loop.wait(lambda s, b=before: s.commands_rejected == b + 1, 'a rejection')
+        assert all(math.isfinite(e) for e in s.effort)
+        assert all(abs(e) <= lim for e, lim in zip(s.effort, robot.effort_limit, strict=True))
+
+
+def test_estop_and_reset(graph: Graph, ros: RosClient,
+                         driver: tuple[str, dict[str, Any]]) -> None:
+    sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
+                                    contract.latched_qos())
+    proc, loop, robot = _start(graph, ros, driver)
+    loop.effort = _small(robot)
+    loop.wait(lambda s: not s.status & WATCHDOG, 'commanded')
+    sup.publish(SessionState(state=SessionState.STATE_ESTOP))
+    loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP')
+    later = loop.next_states(20)
+    assert all(e * v <= 1e-12 for st in later for e, v in zip(st.effort, st.velocity,
+                                                               strict=True))
+    sup.publish(SessionState(state=SessionState.STATE_READY))
+    loop.wait(lambda s: not s.status & ESTOP, 'e-stop released')
+    res = ros.call(Trigger, 'reset')
+    assert res.success
+    assert proc.stop() == 0

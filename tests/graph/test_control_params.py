@@ -1,0 +1,68 @@
+"""Parameter validation of the control nodes: exit 2 at start-up, refusal at run time."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+
+from tests.support import timeouts
+from tests.support.ros_harness import Graph, RosClient
+
+
+@pytest.mark.parametrize(('executable', 'params', 'message'), [
+    ('controller_node', {'controller': 'nope'}, "unknown controller 'nope'"),
+    ('controller_node', {'robot': 'hexapod'}, "unknown robot 'hexapod'"),
+    ('controller_node', {'controller': 'free_regressor', 'gains.feedback_gain': [-1.0]},
+     "'feedback_gain' = (-1.0,) is outside"),
+    ('controller_node', {'controller': 'pid', 'gains.effort_limit': [5.0]},
+     'exceeds the robot limits'),
+    ('controller_node', {'controller': 'pid', 'modes.blend_time': 50.0}, 'blend_time'),
+    ('supervisor_node', {'epsilon': -0.1}, 'epsilon'),
+    ('supervisor_node', {'mode': 7}, 'mode 7 unknown'),
+    ('trajectory_node', {'kind': 'spiral'}, "kind 'spiral' unknown"),
+    ('trajectory_node', {'kind': 'min_jerk', 'end': [0.1, 0.2]}, 'end: expected 1 or 1'),
+])
+def test_invalid_start_up_parameters_exit_2(graph: Graph, executable: str,
+                                            params: dict[str, Any], message: str) -> None:
+    proc = graph.start(executable, params={'robot': 'elbow', **params})
+    code = proc.popen.wait(timeouts.NODE_START)
+    assert code == 2, proc.log()
+    assert message in proc.log(), proc.log()
+
+
+def double_array(name: str, values: list[float]) -> Parameter:
+    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                                                     double_array_value=values))
+
+
+def set_params(ros: RosClient, *params: Parameter) -> list[Any]:
+    res = ros.call(SetParameters, '/controller/set_parameters',
+                   SetParameters.Request(parameters=list(params)))
+    return list(res.results)
+
+
+def get_array(ros: RosClient, name: str) -> list[float]:
+    res = ros.call(GetParameters, '/controller/get_parameters',
+                   GetParameters.Request(names=[name]))
+    return list(res.values[0].double_array_value)
+
+
+def test_run_time_changes_validated_old_value_kept(graph: Graph, ros: RosClient) -> None:
+    graph.start('controller_node', name='controller',
+                params={'robot': 'elbow', 'controller': 'pid', 'gains.kp': [4.0]})
+    bad = set_params(ros, double_array('gains.kp', [-5.0]))
+    assert not bad[0].successful and "'kp'" in bad[0].reason and 'outside' in bad[0].reason
+    assert get_array(ros, 'gains.kp') == [4.0]
+    over = set_params(ros, double_array('gains.effort_limit', [5.0]))
+    assert not over[0].successful and 'exceeds the robot limits' in over[0].reason
+    good = set_params(ros, double_array('gains.kp', [6.0]))
+    assert good[0].successful, good[0].reason
+    assert get_array(ros, 'gains.kp') == [6.0]
+    frozen = set_params(ros, Parameter(name='robot', value=ParameterValue(
+        type=ParameterType.PARAMETER_STRING, string_value='finger')))
+    assert not frozen[0].successful and 'cannot change while running' in frozen[0].reason
+    modes = set_params(ros, double_array('modes.pd_kp', [-1.0]))
+    assert not modes[0].successful

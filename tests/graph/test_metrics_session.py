@@ -1,0 +1,92 @@
+"""A short lock-step elbow session (sim, supervisor, trajectory, controller, metrics,
+recorder): the live summary of metrics_node equals rehab-analyze on the recorded bag."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from rehab_interfaces.msg import Metrics, SessionState
+from rehab_interfaces.srv import StartSession, Summary
+from std_srvs.srv import Trigger
+
+from rehab_metrics.cli import analyze
+from rehab_sim import contract
+from tests.support import timeouts
+from tests.support.ros_harness import Graph, RosClient
+
+TOPICS = (contract.ROBOT_STATE, contract.TARGET, contract.SUPERVISOR_STATE,
+          contract.CONTROLLER_STATUS)
+
+
+def _stamp_s(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
+                                              tmp_path: Path) -> None:
+    bag = tmp_path / 'session' / 'bag' / 'trial1'
+    robot = 'elbow'
+    graph.start('sim_node', name='sim', params={'robot': robot, 'patient': 'healthy',
+                                                'mode': 'lockstep'})
+    graph.start('supervisor_node', name='supervisor',
+                params={'robot': robot, 'use_sim_time': True})
+    graph.start('trajectory_node', name='trajectory',
+                params={'robot': robot, 'kind': 'sinusoid', 'amplitude': [1.5],
+                        'completion_time': 3.0})
+    graph.start('controller_node', name='controller',
+                params={'robot': robot, 'controller': 'free_regressor'})
+    graph.start('metrics_node', name='metrics', params={'use_sim_time': True})
+    graph.start('recorder_node', name='recorder',
+                params={'output': str(bag), 'fsync': False, 'discovery_period': 0.1})
+    states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
+    periodic = ros.collector(Metrics, contract.METRICS, contract.status_qos(100))
+
+    def recorder_subscribed() -> bool:
+        return all(any(i.node_name == 'recorder'
+                       for i in ros.node.get_subscriptions_info_by_topic('/' + t))
+                   for t in TOPICS)
+
+    ros.spin_until(recorder_subscribed, timeouts.NODE_START, 'the recorder subscriptions')
+    ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
+                   timeouts.NODE_START, 'supervisor READY')
+    res = ros.call(StartSession, 'start_session', StartSession.Request(
+        session_id='metrics-live', protocol='test', subject_id='p7',
+        mode=SessionState.MODE_PASSIVE, trial=1))
+    assert res.success, res.message
+    ros.spin_until(lambda: states[-1].state in (SessionState.STATE_DONE,
+                                                SessionState.STATE_ESTOP,
+                                                SessionState.STATE_FAULT),
+                   timeouts.SESSION, 'the end of the session')
+    assert states[-1].state == SessionState.STATE_DONE, states[-1].reason
+    done_at = _stamp_s(states[-1])
+
+    live: dict = {}
+
+    def caught_up() -> bool:
+        reply = ros.call(Summary, 'summary')
+        assert reply.success, reply.message
+        live.clear()
+        live.update(json.loads(reply.json))
+        return (live['time']['last'] or 0.0) >= done_at + 1.0
+
+    ros.spin_until(caught_up, timeouts.SESSION, 'the metrics node to pass the session end')
+    stop = ros.call(Trigger, 'stop', Trigger.Request())
+    assert stop.success, stop.message
+
+    assert analyze.main([str(tmp_path / 'session'), '--quiet']) == 0
+    offline = json.loads((tmp_path / 'session' / 'metrics.json').read_text())
+    assert offline['source']['complete']
+    assert len(live['trials']) == 1 and live['trials'][0]['metrics']['samples'] > 2000
+    for lt, ot in zip(live['trials'], offline['trials'], strict=True):
+        diff = {k: (v, ot['metrics'].get(k)) for k, v in lt['metrics'].items()
+                if ot['metrics'].get(k) != v}
+        assert not diff, (diff, live['input'], offline['input'])
+    assert live['trials'] == offline['trials']
+    assert live['session'] == offline['session']
+    assert live['subject_id'] == offline['subject_id'] == 'p7'
+    m = live['trials'][0]['metrics']
+    # The robot leads a healthy passive arm: P close to 1, error of a few degrees at most.
+    assert 0.9 < m['motor_function_index.elbow'] <= 1.0 + 1e-9
+    assert m['position_error_max_deg.elbow'] < 6.0
+    assert any(p.scope == Metrics.SCOPE_PERIODIC for p in periodic)

@@ -1,0 +1,201 @@
+"""Simulator core: driver rules (limits, watchdog, e-stop, rejection), determinism, faults."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rehab_sim.core.patient import load_profile
+from rehab_sim.core.robots import get_robot, robot_names
+from rehab_sim.core.sim import RejectReason, SimConfig, Simulator, Status
+
+
+def _cmd(sim: Simulator, effort: object) -> RejectReason | None:
+    return sim.submit_command(sim.tick, sim.robot.joint_names,
+                              np.broadcast_to(np.asarray(effort, float), (sim.n,)).tolist())
+
+
+@pytest.mark.parametrize('name', robot_names())
+def test_effort_limit_never_exceeded_with_huge_commands(name: str) -> None:
+    sim = Simulator(name)
+    lim = sim.robot.effort_limit
+    rng = np.random.default_rng(1)
+    for k in range(400):
+        sign = rng.choice([-1.0, 1.0], sim.n)
+        assert _cmd(sim, sign * 1e6) is None
+        st = sim.step()
+        assert np.all(np.abs(st.effort) <= lim + 1e-12), (k, st.effort)
+        assert st.status & Status.LIMIT
+        assert not st.status & Status.FAULT
+        # the hard stop holds: never far beyond the range
+        span = sim.robot.upper - sim.robot.lower
+        assert np.all(st.position >= sim.robot.lower - 0.05 * span)
+        assert np.all(st.position <= sim.robot.upper + 0.05 * span)
+    ctrl = sim.data.ctrl
+    if name != 'parallel4':
+        assert np.all(np.abs(ctrl) <= lim + 1e-12)
+
+
+def test_position_soft_limit_removes_effort_into_the_limit() -> None:
+    sim = Simulator('elbow', SimConfig(initial_position=(2.09,)))
+    assert _cmd(sim, 1.0) is None  # pushes further into the upper limit
+    st = sim.step()
+    assert abs(st.effort[0]) < 1e-3 and st.status & Status.LIMIT
+    assert _cmd(sim, -0.5) is None  # away from the limit: passes
+    st = sim.step()
+    assert st.effort[0] == pytest.approx(-0.5)
+
+
+def test_velocity_limit_damps_the_excess() -> None:
+    sim = Simulator('elbow')
+    robot = sim.robot
+    tau, limited = sim.limit(np.array([1.0]), np.array([1.0]), np.array([5.0]))
+    excess = 5.0 - robot.velocity_limit[0]
+    b = robot.effort_limit[0] / robot.velocity_limit[0]
+    assert limited and tau[0] == pytest.approx(-b * excess)
+
+
+def test_watchdog_safe_damping_after_timeout() -> None:
+    cfg = SimConfig(watchdog_timeout=0.02)
+    sim = Simulator('finger', cfg)
+    names = sim.robot.joint_names
+    sim.submit_command(0, names, [5.0, 5.0])
+    st = sim.step()
+    assert not st.status & Status.WATCHDOG
+    assert st.effort == pytest.approx([5.0, 5.0])
+    # no more commands: held for 20 ms (20 ticks at 1 kHz), then safe damping
+    held = 1
+    while not sim.state.status & Status.WATCHDOG:
+        st = sim.step()
+        held += 1
+        assert held < 100
+    assert held - 1 == pytest.approx(20, abs=1)
+    assert st.watchdog_trips == 1
+    b = sim.config.safe_damping_gain * sim.robot.effort_limit / sim.robot.velocity_limit
+    st = sim.step()
+    # safe torque opposes motion: -b q' (q' taken at the start of the last substep)
+    assert np.all(st.effort * st.velocity < 0.0)
+    assert np.abs(st.effort) == pytest.approx(b * np.abs(st.velocity), rel=0.1)
+
+
+def test_estop_forces_safe_damping() -> None:
+    sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    sim.set_estop(True)
+    _cmd(sim, 1.0)
+    st = sim.step()
+    assert st.status & Status.ESTOP
+    assert abs(st.effort[0]) < 0.01  # -b q', starting from rest (not the 1 N m command)
+    sim.set_estop(False)
+    _cmd(sim, 0.3)
+    assert sim.step().effort[0] == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize('names,effort,tick_offset,reason', [
+    (['wrong'], [0.1], 0, RejectReason.NAMES),
+    (['elbow'], [0.1, 0.2], 0, RejectReason.LENGTH),
+    (['elbow'], [float('nan')], 0, RejectReason.NON_FINITE),
+    (['elbow'], [float('inf')], 0, RejectReason.NON_FINITE),
+    (['elbow'], [0.1], 1, RejectReason.FUTURE),
+    (['elbow'], [0.1], -1, RejectReason.STALE),
+])
+def test_bad_commands_rejected_counted_never_reach_physics(
+        names: list[str], effort: list[float], tick_offset: int,
+        reason: RejectReason) -> None:
+    sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    for _ in range(3):
+        _cmd(sim, 0.7)
+        sim.step()
+    assert sim.submit_command(sim.tick + tick_offset, names, effort) is reason
+    st = sim.step()
+    assert st.commands_rejected == 1
+    assert st.status & Status.REJECTED_COMMAND
+    assert np.all(np.isfinite(sim.data.ctrl))
+    assert abs(st.effort[0]) < 0.7 * 0.5  # safe damping, not the bad (or the old) command
+    assert sim.data.ctrl[0] != 0.1
+
+
+def test_duplicate_tick_is_stale() -> None:
+    sim = Simulator('elbow')
+    assert _cmd(sim, 0.1) is None
+    assert _cmd(sim, 0.2) is RejectReason.STALE
+
+
+def _run(name: str, seed: int, n: int = 300) -> list[np.ndarray]:
+    sim = Simulator(name, SimConfig(force_noise=0.05, noise_seed=seed),
+                    disturbances=[{'type': 'sinusoid', 'joint': get_robot(name).joint_names[0],
+                                   'amplitude': 0.1, 'frequency': 2.0}])
+    profile = 'arm_impaired' if name == 'planar_arm' else 'moderate'
+    sim.set_patient(sim.make_patient(load_profile(profile), seed))
+    rng = np.random.default_rng(7)
+    out = []
+    for _ in range(n):
+        sim.submit_command(sim.tick, sim.robot.joint_names,
+                           (0.05 * sim.robot.effort_limit * rng.standard_normal(sim.n)).tolist())
+        st = sim.step()
+        out.append(np.concatenate([st.position, st.velocity, st.effort, st.interaction,
+                                   st.sensor_value, st.patient_effort]))
+    return out
+
+
+@pytest.mark.parametrize('name', robot_names())
+def test_lockstep_determinism_bit_identical(name: str) -> None:
+    a, b = _run(name, 3), _run(name, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    c = _run(name, 4)
+    assert not all(np.array_equal(x, y) for x, y in zip(a, c, strict=True))
+
+
+def test_non_finite_physics_faults_and_turns_torque_off() -> None:
+    sim = Simulator('elbow', SimConfig(initial_position=(1.0,)),
+                    disturbances=[{'type': 'constant', 'joint': 'elbow', 'effort': 1e300}])
+    _cmd(sim, 0.5)
+    st = sim.step()
+    for _ in range(3):
+        _cmd(sim, 0.5)
+        st = sim.step()
+    assert st.status & Status.FAULT
+    assert np.all(st.effort == 0.0)
+    assert np.all(np.isfinite(st.position))
+    assert sim.fault_reason
+    sim.reset()
+    assert not sim.state.status & Status.FAULT
+
+
+def test_interaction_maps_to_the_elbow_load_cell() -> None:
+    sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    sim.set_patient(sim.make_patient(load_profile('healthy'), 0))
+    sim.set_target([1.5])
+    for _ in range(200):
+        _cmd(sim, 0.0)
+        st = sim.step()
+    # f_e = tau_h / (2 l) (seed 000), interaction = 2 l f_e = the person's effort
+    assert st.sensor_value[0] == pytest.approx(st.interaction[0] / 0.30)
+    assert st.interaction[0] == pytest.approx(float(sim.patient.effort[0]))
+    assert st.interaction[0] > 0.0  # pushes towards the flexed target
+
+
+def test_ramp_hold_ramp_disturbance_reaches_the_joint() -> None:
+    sim = Simulator('lowerlimb', disturbances=[
+        {'type': 'ramp_hold_ramp', 'joint': 'ankle', 'max': 10.0, 'start': 0.0}])
+    seen = []
+    for _ in range(int(3.2 * 500)):
+        _cmd(sim, 0.0)
+        seen.append(sim.step().disturbance[2])
+    assert max(seen) == pytest.approx(10.0)
+    assert seen[int(0.5 * 500)] == pytest.approx(5.0, abs=0.05)
+    assert seen[-1] == 0.0
+
+
+def test_task_state_of_the_planar_arm_is_the_hand_position() -> None:
+    sim = Simulator('planar_arm')
+    st = sim.state
+    assert st.task_position == pytest.approx([0.0, 0.35], abs=1e-9)
+    sim.set_target([0.1, 0.4], task_space=True)
+
+
+def test_motor_current_from_torque_constant() -> None:
+    sim = Simulator('rehabroby')
+    _cmd(sim, 1.0)
+    st = sim.step()
+    k_tr = np.array([3.96, 2.77, 16.0664, 1.98, 16.7120, 2.59])
+    assert st.motor_current == pytest.approx(st.effort / k_tr)
