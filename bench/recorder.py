@@ -83,7 +83,7 @@ def cpu_seconds(pid: int) -> float:
 
 
 def run_dds(n_topics: int, rate: float, duration: float, work: Path,
-            compression: str) -> dict[str, Any]:
+            compression: str, depth: int) -> dict[str, Any]:
     topics = TOPICS[:n_topics]
     lease = DomainLease()
     graph = Graph(lease.domain_id, work)
@@ -98,7 +98,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
         for topic in topics:
             cls, _ = sample(topic, 0)
             pubs.append(ros.node.create_publisher(cls, f'/bench/{topic}',
-                                                  contract.control_qos()))
+                                                  contract.control_qos(depth)))
             # A rotating set of 100 distinct payloads per topic, serialized once.
             payloads.append([serialize_message(sample(topic, k)[1]) for k in range(100)])
         ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs), 60.0,
@@ -155,6 +155,8 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             'bytes_per_message_on_disk': round(size / written, 1) if written else None,
             'bytes_per_message_cdr': round(bytes_sent / (count * n_topics), 1),
             'stop_answer_ok': bool(answer.success),
+            'publisher_depth': depth,
+            'load_average_1min': os.getloadavg()[0],
         }
     finally:
         graph.stop_all()
@@ -218,6 +220,9 @@ def main() -> int:
     parser.add_argument('--rate', type=float, default=1000.0, help='Hz per topic')
     parser.add_argument('--duration', type=float, default=60.0, help='s per run')
     parser.add_argument('--compression', default='zstd', choices=['zstd', 'lz4', 'none'])
+    parser.add_argument('--publisher-depth', type=int, default=10,
+                        help='history depth of the publishers (the contract default: 10); a '
+                             'reliable publisher overwrites unacknowledged samples beyond it')
     parser.add_argument('--json', type=Path, help='also write the results here')
     parser.add_argument('--keep', action='store_true', help='keep the bags')
     args = parser.parse_args()
@@ -225,7 +230,8 @@ def main() -> int:
     results = []
     try:
         for n in args.topics:
-            dds = run_dds(n, args.rate, args.duration, work, args.compression)
+            dds = run_dds(n, args.rate, args.duration, work, args.compression,
+                          args.publisher_depth)
             limit = run_limit(n, args.rate, args.duration, work, args.compression)
             results.append({'dds': dds, 'limit': limit})
             print(f'{n} topics x {args.rate:.0f} Hz, {dds["duration_s"]} s: published '
@@ -233,7 +239,9 @@ def main() -> int:
                   f'dropped {dds["dropped"]}; recorder CPU {dds["recorder_cpu_share"]:.1%} of a '
                   f'core (publisher {dds["publisher_cpu_share"]:.1%}); '
                   f'{dds["bytes_per_message_on_disk"]} B/msg on disk '
-                  f'({dds["bytes_per_message_cdr"]} B CDR)', flush=True)
+                  f'({dds["bytes_per_message_cdr"]} B CDR); publisher depth '
+                  f'{dds["publisher_depth"]}, load average {dds["load_average_1min"]:.1f}',
+                  flush=True)
             print(f'   limit, BagWriter alone: {limit["us_per_message"]} us/msg, '
                   f'{limit["max_messages_per_s"]} msg/s max, '
                   f'{limit["cpu_share_at_rate"]:.1%} of a core at this rate, '

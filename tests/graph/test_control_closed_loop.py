@@ -45,7 +45,8 @@ def run_session(graph: Graph, ros: RosClient, robot: str, controller: str, patie
                 params={'robot': robot, 'use_sim_time': True, **(supervisor_params or {})})
     graph.start('trajectory_node', name='trajectory', params={'robot': robot, **trajectory})
     graph.start('controller_node', name='controller',
-                params={'robot': robot, 'controller': controller, **(controller_params or {})})
+                params={'robot': robot, 'controller': controller, 'use_sim_time': True,
+                        **(controller_params or {})})
     states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
     status = ros.collector(ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos())
     ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,

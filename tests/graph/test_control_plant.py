@@ -53,6 +53,7 @@ class LockstepPlant:
         self.commands: dict[int, EffortCommand] = {}
         self.targets: dict[int, Target] = {}
         self.wait_target = False
+        self.wait_command = True
         self.log = PlantLog()
         self.pub = ros.node.create_publisher(RobotState, contract.ROBOT_STATE,
                                              contract.control_qos())
@@ -88,6 +89,8 @@ class LockstepPlant:
         """Publish tick k, wait for its command (and target), integrate one step."""
         k = self.tick
         self.pub.publish(msg if msg is not None else self.state_message())
+        if not self.wait_command:
+            self.commands[k] = EffortCommand(tick=k, effort=[0.0] * self.n)
         self.ros.spin_until(lambda: k in self.commands, timeouts.MESSAGE,
                             f'the effort command for tick {k}')
         if self.wait_target:

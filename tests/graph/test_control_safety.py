@@ -139,7 +139,12 @@ def test_limit_violation_latches_estop(graph: Graph, ros: RosClient) -> None:
     cmd = next(c for _, c in rec.commands if c.state == SessionState.STATE_ESTOP)
     assert all(e == 0.0 for e in cmd.effort)
     latency = cmd.header.stamp.sec + 1e-9 * cmd.header.stamp.nanosec - t_violation
-    print(f'\nLATENCY limit violation -> zero effort: {latency * 1e3:.1f} ms (robot clock)')
+    # The same on the test's wall clock, when the violating state was among those received.
+    t_state = next((t for t, m in rec.robot if m.header.stamp == estop.header.stamp), None)
+    t_cmd = next(t for t, c in rec.commands if c.state == SessionState.STATE_ESTOP)
+    wall = f'{(t_cmd - t_state) * 1e3:.1f} ms wall' if t_state is not None else 'wall n/a'
+    print(f'\nLATENCY limit violation -> zero effort: {latency * 1e3:.1f} ms robot clock, '
+          f'{wall}')
     assert 0.0 <= latency < 0.25
     pub.publish(Disturbance(name=['elbow'], effort=[0.0]))
 
@@ -158,7 +163,11 @@ def test_killed_controller_detected_and_sim_goes_safe(graph: Graph, ros: RosClie
     assert 'effort_command' in reason
     # The sim's watchdog: safe torque within 15 ms of robot time after the last command.
     last_cmd_tick = max(c.tick for _, c in rec.commands)
-    wd = next(m for _, m in rec.robot[n0:] if m.status & RobotState.STATUS_WATCHDOG)
+    ros.spin_until(lambda: any(m.tick > last_cmd_tick and m.status & RobotState.STATUS_WATCHDOG
+                               for _, m in rec.robot[n0:]), timeouts.MESSAGE,
+                   'a robot_state with STATUS_WATCHDOG after the last command')
+    wd = next(m for _, m in rec.robot[n0:]
+              if m.tick > last_cmd_tick and m.status & RobotState.STATUS_WATCHDOG)
     delay = (wd.tick - last_cmd_tick) / 1000.0
     print(f'LATENCY last command -> sim watchdog safe torque: {delay * 1e3:.1f} ms')
     assert delay <= WATCHDOG

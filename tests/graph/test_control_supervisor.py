@@ -12,6 +12,7 @@ import math
 from typing import Any
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
 from test_control_plant import LockstepPlant
 
@@ -31,7 +32,7 @@ def start_graph(graph: Graph, ros: RosClient, controller: str = 'transparent',
                 ctrl_params: dict[str, Any] | None = None) -> list[SessionState]:
     graph.start('supervisor_node', name='supervisor', params=SUP)
     graph.start('controller_node', name='controller',
-                params={'robot': 'elbow', 'controller': controller,
+                params={'robot': 'elbow', 'controller': controller, 'use_sim_time': True,
                         'modes.blend_time': 0.1, **(ctrl_params or {})})
     graph.start('trajectory_node', name='trajectory', params=TRAJ)
     states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
@@ -136,6 +137,7 @@ def test_following_patient_needs_fewer_assistances(graph: Graph, ros: RosClient)
 def test_services_refuse_illegal_requests_and_estop_latches(graph: Graph, ros: RosClient
                                                            ) -> None:
     states = start_graph(graph, ros)
+    diagnostics = ros.collector(DiagnosticArray, contract.DIAGNOSTICS, 10)
     plant = LockstepPlant(ros, ['elbow'], RATE, start=[0.2])
     refused = ros.call(Trigger, 'stop_session')
     assert not refused.success and 'not allowed' in refused.message
@@ -167,3 +169,7 @@ def test_services_refuse_illegal_requests_and_estop_latches(graph: Graph, ros: R
     ok = ros.call(Trigger, 'reset')
     assert ok.success, ok.message
     run_until_ready(plant, ros, states)
+    ros.spin_until(lambda: any(d.status and d.status[0].name.startswith('supervisor')
+                               for d in diagnostics), timeouts.MESSAGE, '/diagnostics')
+    values = {kv.key: kv.value for kv in diagnostics[-1].status[0].values}
+    assert values['time_model'] == 'lock-step' and 'assistance_count' in values

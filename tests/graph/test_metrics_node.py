@@ -32,7 +32,8 @@ def _stream() -> list[tuple[str, object]]:
     notes = NoteArray()
     for i, (time, lane, blocked) in enumerate([(1.0, 0, False), (2.0, 1, False),
                                                (3.0, 0, True)]):
-        notes.notes.append(Note(id=i, time=time, lane=lane, target=0.06, hold=0.0,
+        # Note.time on the stamp clock, as the trajectory node publishes it
+        notes.notes.append(Note(id=i, time=T0 + time, lane=lane, target=0.06, hold=0.0,
                                 blocked=blocked))
     out: list[tuple[str, object]] = []
     for k in range(450):

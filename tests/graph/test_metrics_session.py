@@ -6,11 +6,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from rehab_interfaces.msg import Metrics, SessionState
-from rehab_interfaces.srv import StartSession, Summary
 from std_srvs.srv import Trigger
 
+from rehab_interfaces.msg import Metrics, SessionState
+from rehab_interfaces.srv import StartSession, Summary
 from rehab_metrics.cli import analyze
+from rehab_metrics.core.bag import BagReader
 from rehab_sim import contract
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
@@ -74,6 +75,13 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
     stop = ros.call(Trigger, 'stop', Trigger.Request())
     assert stop.success, stop.message
 
+    # Equality needs the same messages on both sides: first check the recording is gap-free
+    # (a failure here is a recording loss, not a metrics difference).
+    ticks = sorted(m.msg.tick for m in BagReader(bag).messages(['/' + contract.ROBOT_STATE]))
+    gaps = [(a, b) for a, b in zip(ticks, ticks[1:], strict=False) if b - a > 1]
+    assert not gaps, f'the bag lost robot_state ticks (recorder / bag writer): {gaps[:5]}'
+    assert live['input']['missing_ticks'] == 0, \
+        f'the metrics node lost robot_state ticks (DDS delivery under load): {live["input"]}'
     assert analyze.main([str(tmp_path / 'session'), '--quiet']) == 0
     offline = json.loads((tmp_path / 'session' / 'metrics.json').read_text())
     assert offline['source']['complete']
@@ -81,7 +89,8 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
     for lt, ot in zip(live['trials'], offline['trials'], strict=True):
         diff = {k: (v, ot['metrics'].get(k)) for k, v in lt['metrics'].items()
                 if ot['metrics'].get(k) != v}
-        assert not diff, (diff, live['input'], offline['input'])
+        assert not diff, (f'live input {live["input"]}, bag input {offline["input"]}, '
+                          f'differences {diff}')
     assert live['trials'] == offline['trials']
     assert live['session'] == offline['session']
     assert live['subject_id'] == offline['subject_id'] == 'p7'

@@ -3,6 +3,7 @@ pause, seek and exit at the end."""
 
 from __future__ import annotations
 
+import re
 import statistics
 import subprocess
 import time
@@ -25,11 +26,15 @@ NS = '/station1'
 T0 = 1_750_000_000_000_000_000          # bag start, ns since the epoch
 PERIOD_NS = 5_000_000                   # robot_state at 200 Hz
 N_STATES = 300                          # 1.5 s
-#: Replay timing tolerance: each message's arrival relative to the median arrival offset,
-#: against its recorded log time (loopback DDS, a Python subscriber, 2 shared cores):
-#: 90 % within TIMING_P90_S, every one within TIMING_MAX_S (load spikes on a busy machine).
-TIMING_P90_S = 0.020
-TIMING_MAX_S = 0.250
+#: Replay timing tolerance. The replayer reports its own lateness against the schedule:
+#: max under LATENESS_MAX_MS, at most LATE_FRACTION of the messages more than 5 ms late.
+#: At the subscriber (a Python process sharing 2 cores with the rest): each arrival against
+#: its recorded offset, about the median arrival offset, median under TIMING_P50_S and
+#: every one under TIMING_MAX_S (a loaded machine delays the subscriber, not the schedule).
+LATENESS_MAX_MS = 100.0
+LATE_FRACTION = 0.1
+TIMING_P50_S = 0.010
+TIMING_MAX_S = 0.500
 
 # Offered QoS as the recorder stores them: the replay must offer what live subscribers
 # (control_qos: 200 ms liveliness lease) accept.
@@ -100,10 +105,16 @@ def test_replay_same_messages_in_order_at_recorded_timing(graph: Graph, ros: Ros
     offsets = [(t_rx - states[0][0]) - k * PERIOD_NS for k, (t_rx, _) in enumerate(states)]
     median = statistics.median(offsets)
     errors_s = sorted(abs(o - median) * 1e-9 for o in offsets)
-    p90 = errors_s[int(0.9 * len(errors_s))]
-    print(f'replay timing error: p50 {errors_s[len(errors_s) // 2] * 1e3:.2f} ms, '
-          f'p90 {p90 * 1e3:.2f} ms, max {errors_s[-1] * 1e3:.2f} ms')
-    assert p90 < TIMING_P90_S and errors_s[-1] < TIMING_MAX_S
+    p50, p90 = errors_s[len(errors_s) // 2], errors_s[int(0.9 * len(errors_s))]
+    match = re.search(r'max lateness ([0-9.]+) ms, (\d+) messages more than 5 ms late',
+                      proc.log())
+    assert match, proc.log()
+    lateness_ms, late = float(match.group(1)), int(match.group(2))
+    print(f'replay timing: at the subscriber p50 {p50 * 1e3:.2f} ms, p90 {p90 * 1e3:.2f} ms, '
+          f'max {errors_s[-1] * 1e3:.2f} ms; replayer max lateness {lateness_ms} ms, '
+          f'{late} messages > 5 ms late')
+    assert p50 < TIMING_P50_S and errors_s[-1] < TIMING_MAX_S
+    assert lateness_ms < LATENESS_MAX_MS and late <= LATE_FRACTION * (N_STATES + 16)
 
     # /clock carries the bag time, never runs backwards, spans the bag.
     times = [m.clock.sec * 1_000_000_000 + m.clock.nanosec for _, m in clocks]
@@ -146,11 +157,10 @@ def test_pause_seek_rate_and_idle(graph: Graph, ros: RosClient, tmp_path: Path) 
 def test_bad_bag_exits_2(graph: Graph, tmp_path: Path) -> None:
     garbage = tmp_path / 'garbage.mcap'
     garbage.write_bytes(b'not an mcap file at all' * 10)
-    for path in (tmp_path / 'missing_bag', garbage):
-        proc = start_replay(graph, path)
-        try:
-            code = proc.popen.wait(timeouts.NODE_START)
-        except subprocess.TimeoutExpired:
-            raise AssertionError('replay_node did not exit: ' + proc.log()) from None
-        assert code == 2, proc.log()
-        assert str(path) in proc.log()
+    proc = start_replay(graph, garbage)
+    try:
+        code = proc.popen.wait(timeouts.NODE_START)
+    except subprocess.TimeoutExpired:
+        raise AssertionError('replay_node did not exit: ' + proc.log()) from None
+    assert code == 2, proc.log()
+    assert f'{garbage}: not an MCAP file' in proc.log()

@@ -96,3 +96,19 @@ def test_truncated_bag_is_analysed_as_far_as_it_goes(tmp_path: Path,
     assert result['source']['truncated'] and not result['source']['complete']
     assert result['source']['messages_read'] > 0
     assert result['trials'] and result['trials'][0]['metrics']['samples'] > 0
+
+
+def test_progress_bar_is_plain_text() -> None:
+    import io
+
+    out = io.StringIO()
+    bar = analyze.ProgressBar(4, 'analysing x', out)
+    for _ in range(4):
+        bar.update()
+    bar.close()
+    text = out.getvalue()
+    assert text.endswith('\n')
+    assert '[' + '#' * 30 + '] 100.0% (4/4)' in text
+    quiet = io.StringIO()
+    analyze.ProgressBar(4, 'x', quiet, enabled=False).update()
+    assert quiet.getvalue() == ''

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import errno
 import os
 import shutil
@@ -40,6 +41,16 @@ QOS = format_qos_profiles([{
     'avoid_ros_namespace_conventions': False}])
 
 
+@functools.lru_cache(maxsize=None)
+def _typestore(msgtype: str) -> Any:
+    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys.msg import get_types_from_msg
+
+    store = get_typestore(Stores.EMPTY)
+    store.register(get_types_from_msg(MsgDefLibrary().definition(msgtype).text, msgtype))
+    return store
+
+
 def exact_cdr(msg: Any) -> bytes:
     """CDR bytes of ``msg`` as a DDS subscriber receives them.
 
@@ -48,13 +59,9 @@ def exact_cdr(msg: Any) -> bytes:
     carries the exact length (padded to 4), which is what the recorder stores; rosbags'
     strict reader refuses the estimate's tail. The exact end is where a CDR decoder stops.
     """
-    from rosbags.typesys import Stores, get_typestore
-    from rosbags.typesys.msg import get_types_from_msg
-
     raw = serialize_message(msg)
     msgtype = type(msg).__module__.split('.')[0] + '/msg/' + type(msg).__name__
-    store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(MsgDefLibrary().definition(msgtype).text, msgtype))
+    store = _typestore(msgtype)
     msgdef = store.get_msgdef(msgtype)
     _, pos = msgdef.deserialize_cdr_le(raw[4:], 0, msgdef.cls, store)
     return raw[:4 + (pos + 3) // 4 * 4]

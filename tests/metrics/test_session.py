@@ -157,6 +157,20 @@ def test_malformed_messages_are_rejected_and_counted() -> None:
     assert s['input']['skipped_topics'] == {'/some/other_topic': 1}
 
 
+def test_lost_and_repeated_ticks_are_counted() -> None:
+    an = SessionAnalyzer()
+    for k in list(range(10)) + [9] + list(range(15, 20)):   # tick 9 twice, 10..14 lost
+        t = k / RATE
+        an.feed('target', t, target(t, [1.0]))
+        st = state(t, [1.0])
+        st.tick = k
+        an.feed('robot_state', t, st)
+    s = an.summary()
+    assert s['input']['missing_ticks'] == 5
+    assert s['input']['duplicate_states'] == 1
+    assert s['trials'][0]['metrics']['samples'] == 15
+
+
 def test_inactive_targets_are_not_scored() -> None:
     an = SessionAnalyzer()
     for k in range(100):
@@ -168,16 +182,20 @@ def test_inactive_targets_are_not_scored() -> None:
     assert s['trials'][0]['metrics']['motor_function_index.elbow'] == 1.0
 
 
-def test_note_game_stream_emits_note_records() -> None:
+@pytest.mark.parametrize('origin', ['clock', 'trial_start'])
+def test_note_game_stream_emits_note_records(origin: str) -> None:
     names = ('index', 'middle')
-    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.1))
+    t_start = 10.0   # the trial starts at stamp 10 s
+    # Note.time on the stamp clock (default, as the trajectory node sends it) or relative
+    # to the trial start
+    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.1, note_time_origin=origin))
+    shift = t_start if origin == 'clock' else 0.0
     notes = NoteArray()
     _stamp(notes, 0.5)
     for i, (time, lane, blocked) in enumerate([(1.0, 0, False), (2.0, 1, False),
                                                (3.0, 0, True)]):
-        notes.notes.append(Note(id=i, time=time, lane=lane, target=0.06, hold=0.0,
+        notes.notes.append(Note(id=i, time=shift + time, lane=lane, target=0.06, hold=0.0,
                                 blocked=blocked))
-    t_start = 10.0   # the trial starts at stamp 10 s; Note.time is relative to it
     records = []
     for k in range(400):
         t = t_start + k / RATE

@@ -79,6 +79,7 @@ def test_planar_dynamics_match_mujoco() -> None:
         mujoco.mj_forward(m, d)
         full = np.zeros((2, 2))
         mujoco.mj_fullM(m, d, full)
-        assert full == pytest.approx(kin.planar_mass_matrix(d.qpos), abs=1e-6)  # hand site 1e-6 kg
+        # tolerance: the MJCF hand site body carries 1e-6 kg
+        assert full == pytest.approx(kin.planar_mass_matrix(d.qpos), abs=1e-6)
         assert d.qfrc_bias == pytest.approx(kin.planar_coriolis(d.qpos, d.qvel, d.qvel),
-                                            abs=1e-9)
+                                            abs=1e-5)

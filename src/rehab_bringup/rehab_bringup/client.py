@@ -202,6 +202,15 @@ class GraphClient:
         return found[-1]
 
     # -- calls -----------------------------------------------------------------------------
+    def call_ready(self, srv_type: Any, name: str, timeout: float = 10.0,
+                   check: Callable[[], None] | None = None) -> None:
+        """Create the client of ``name`` and wait until its server is matched."""
+        client = self._clients.get(name)
+        if client is None:
+            client = self.node.create_client(srv_type, name)
+            self._clients[name] = client
+        self.spin_until(client.service_is_ready, timeout, f'service {name}', check)
+
     def call(self, srv_type: Any, name: str, request: Any | None = None,
              timeout: float = 10.0, check: Callable[[], None] | None = None) -> Any:
         client = self._clients.get(name)

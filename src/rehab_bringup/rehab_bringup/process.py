@@ -38,9 +38,15 @@ STOP_TIMEOUT = 10.0
 
 
 class DomainLease:
-    """An exclusive ``ROS_DOMAIN_ID`` (file-locked) for as long as the object lives."""
+    """An exclusive ``ROS_DOMAIN_ID`` (file-locked) for as long as the object lives; an
+    explicitly requested id is used as given, without a lock."""
 
     def __init__(self, wanted: int | None = None) -> None:
+        self._fh = None
+        if wanted is not None:
+            # An explicit id is the operator's (or a test's, which holds the lock itself).
+            self.domain_id = int(wanted)
+            return
         LOCK_DIR.mkdir(parents=True, exist_ok=True)
         ids = [wanted] if wanted is not None else list(DOMAIN_RANGE)
         start = 0 if wanted is not None else (os.getpid() * 7) % len(ids)

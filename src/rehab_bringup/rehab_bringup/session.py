@@ -138,6 +138,13 @@ def _utc_stamp() -> str:
 # One trial
 # ------------------------------------------------------------------------------------------
 
+class _RestartTrial(Exception):
+    """The graph failed before the exercise started: start it again."""
+
+
+MAX_STARTS = 3
+
+
 class Runner:
     """Runs the trials of one protocol in one session folder."""
 
@@ -202,12 +209,28 @@ class Runner:
         specs = self.graph(trial)
         self.pre_start_resets = []
         result['pre_start_resets'] = self.pre_start_resets
-        self.group = ProcessGroup(self.domain_id, self.dir / 'logs' / trial.label,
-                                  str(self.dir), self.namespace)
         try:
-            for spec in specs:
-                self.group.start(spec)
-            summary, watch = self._drive(trial, specs, t0)
+            for attempt in range(MAX_STARTS):
+                self.group = ProcessGroup(
+                    self.domain_id, self.dir / 'logs' / (trial.label + (
+                        f'-attempt{attempt + 1}' if attempt else '')),
+                    str(self.dir), self.namespace)
+                try:
+                    for spec in specs:
+                        self.group.start(spec)
+                    summary, watch = self._drive(trial, specs, t0)
+                    break
+                except _RestartTrial as exc:
+                    self.pre_start_resets.append(str(exc))
+                    self.progress.message(f'  {trial.label}: {exc}; restarting the graph')
+                    self.group.stop()
+                    self.group = None
+                    if attempt + 1 == MAX_STARTS:
+                        raise SessionError(f'{exc} ({MAX_STARTS} attempts)') from None
+                    bag = self.dir / 'bag' / trial.label
+                    if bag.exists():
+                        import shutil
+                        shutil.rmtree(bag)
             result['summary'] = summary
             metrics = trial_metrics(summary)
             metrics.setdefault('assistance_count', float(watch.assistance_count))
@@ -221,6 +244,7 @@ class Runner:
             result['status'] = 'done'
             result['end_reason'] = watch.end_reason
             result['sim_time'] = watch.elapsed
+            result['start_sim_time'] = watch.start_sim_time
         except SessionError as exc:
             result['status'] = 'failed'
             result['error'] = str(exc)
@@ -276,18 +300,11 @@ class Runner:
                     i.node_name == 'recorder' and i.node_namespace == rec_ns
                     for i in c.node.get_subscriptions_info_by_topic(c.resolve('robot_state'))),
                     STARTUP_TIMEOUT, 'the recorder to subscribe to robot_state', check)
+            # Discover the start_session server before READY: the idle ticks between READY
+            # and the start (scheduled disturbances count from the simulator's tick 0) stay
+            # as few as possible.
+            c.call_ready(StartSession, start_srv, CALL_TIMEOUT, check)
             self._wait_ready(trial, 'the supervisor to be READY')
-            if trial.config['trials'].get('reset', True):
-                # Tick 0 at the start of the exercise: the idle ticks before start_session
-                # depend on wall-clock timing; a reset makes the trial deterministic and puts
-                # scheduled disturbances (sim time since reset) on the session clock.
-                sim_reset = c.find_service('sim', 'reset')
-                if sim_reset:
-                    res = c.call(Trigger, sim_reset, timeout=CALL_TIMEOUT, check=check)
-                    if not res.success:
-                        raise SessionError(f'sim reset refused: {res.message}')
-                    c.watch.sim_time = math.nan
-                    self._wait_ready(trial, 'the supervisor to be READY after the sim reset')
             req = StartSession.Request()
             req.session_id = self.session_id
             req.protocol = self.protocol.id
@@ -325,33 +342,17 @@ class Runner:
         return summary, c.watch
 
     def _wait_ready(self, trial: TrialPlan, what: str) -> None:
-        """Wait for READY; an e-stop latched before the exercise started (e.g. a node that
-        was slow to come up) is reset through the supervisor, at most a few times."""
-        from std_srvs.srv import Trigger
-
+        """Wait for READY. An e-stop latched before the exercise started (a node slow to come
+        up on a loaded machine, a robot that moved while idle) restarts the trial's graph:
+        the supervisor's ``reset`` is not used because the simulator offers a ``reset``
+        service of the same name, which would rewind the clock under the metrics node."""
         c = self.client
-        deadline = time.monotonic() + READY_TIMEOUT
-        resets = 0
-        while c.watch.supervisor_state != STATE_READY:
-            self._check_alive()
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'timed out after {READY_TIMEOUT:.0f} s waiting for {what} '
-                                   f'(state {STATE_NAMES.get(c.watch.supervisor_state, "?")}: '
-                                   f'{c.watch.supervisor_reason})')
-            if c.watch.supervisor_state in (STATE_ESTOP, STATE_FAULT, STATE_DONE) and resets < 5:
-                name = c.find_service('supervisor', 'reset')
-                if name:
-                    resets += 1
-                    self.pre_start_resets.append(c.watch.supervisor_reason)
-                    self.progress.message(f'  {trial.label}: supervisor '
-                                          f'{STATE_NAMES[c.watch.supervisor_state]} before the '
-                                          f'start ({c.watch.supervisor_reason}); resetting')
-                    c.call(Trigger, name, timeout=CALL_TIMEOUT, check=self._check_alive)
-                    end = time.monotonic() + 0.5
-                    while time.monotonic() < end:
-                        c.spin_once(0.05)
-                    continue
-            c.spin_once(0.05)
+        c.spin_until(lambda: c.watch.supervisor_state in (STATE_READY, STATE_ESTOP,
+                                                          STATE_FAULT),
+                     READY_TIMEOUT, what, self._check_alive)
+        if c.watch.supervisor_state != STATE_READY:
+            raise _RestartTrial(f'supervisor {STATE_NAMES[c.watch.supervisor_state]} before '
+                                f'the start: {c.watch.supervisor_reason}')
 
     def _log_hint(self) -> str:
         if self.group is None:

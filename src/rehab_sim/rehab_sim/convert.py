@@ -20,6 +20,7 @@ from rehab_sim.errors import MessageError
 
 __all__ = [
     'WRENCH_FIELDS',
+    'StateMessages',
     'command_from_msg',
     'disturbance_from_msg',
     'ns_to_time',
@@ -152,3 +153,55 @@ def disturbance_from_msg(msg: Disturbance) -> tuple[list[str], list[float]]:
     if len(names) != len(effort):
         raise MessageError(f'disturbance: {len(names)} names but {len(effort)} efforts')
     return list(names), effort
+
+
+class StateMessages:
+    """Re-usable RobotState / JointState / WrenchStamped of one robot (hot path).
+
+    The constant fields (names, robot id, frames) are set once; :meth:`fill` writes the
+    per-tick ones. Publishing serialises synchronously, so re-using the objects tick after
+    tick is safe and saves the message constructors (~a third of a tick's cost at 1 kHz).
+    """
+
+    def __init__(self, robot: RobotSpec, frame_id: str = '') -> None:
+        self.robot = robot
+        self.state = RobotState()
+        self.state.header.frame_id = frame_id
+        self.state.robot = robot.name
+        self.state.name = list(robot.joint_names)
+        self.state.sensor_name = list(robot.sensor_names)
+        self.state.task_name = list(robot.task_names)
+        self.joints = JointState()
+        self.joints.name = list(robot.joint_names)
+        self.wrench = WrenchStamped()
+        self.wrench.header.frame_id = f'{robot.name}_sensor'
+        self._fields = [tuple(p.split('.')) for p in WRENCH_FIELDS.get(robot.name, ())]
+
+    def fill(self, state: SimState, stamp: Time) -> None:
+        """Write tick ``state`` with ``stamp`` into the three messages."""
+        msg = self.state
+        msg.header.stamp = stamp
+        msg.tick = int(state.tick)
+        msg.position = state.position.tolist()
+        msg.velocity = state.velocity.tolist()
+        msg.effort = state.effort.tolist()
+        msg.interaction = state.interaction.tolist()
+        msg.motor_current = state.motor_current.tolist()
+        msg.sensor_value = state.sensor_value.tolist()
+        msg.task_position = state.task_position.tolist()
+        msg.task_velocity = state.task_velocity.tolist()
+        msg.patient_effort = state.patient_effort.tolist()
+        msg.disturbance = state.disturbance.tolist()
+        msg.status = int(state.status)
+        msg.commands_rejected = int(state.commands_rejected)
+        msg.watchdog_trips = int(state.watchdog_trips)
+        msg.deadline_misses = int(state.deadline_misses)
+        js = self.joints
+        js.header.stamp = stamp
+        js.position = msg.position
+        js.velocity = msg.velocity
+        js.effort = msg.effort
+        w = self.wrench
+        w.header.stamp = stamp
+        for (group, axis), value in zip(self._fields, msg.sensor_value, strict=False):
+            setattr(getattr(w.wrench, group), axis, value)

@@ -26,6 +26,10 @@ arm_centre_out:
   kind: centre_out
   params: {home: [0.0, 0.35], radius: 0.15, n_targets: 8, reach_time: 1.0, seed: 5}
 lowerlimb_posture:
-  description: seed 004 sec. 4.4-4.5, fixed posture (hip, knee, ankle)
-  kind: hold
-  params: {position: [0.703, 0.097, 0.0]}
+  description: >-
+    seed 004 sec. 4.4-4.5, the fixed posture (hip, knee, ankle) = (0.703, 0.097, 0.0) rad:
+    a 2 s minimum-jerk move from where the leg rests (segment 0), then held in four 2 s
+    segments (1-4), 10 s in all
+  kind: point_to_point
+  params: {points: [[0.703, 0.097, 0.0], [0.703, 0.097, 0.0], [0.703, 0.097, 0.0],
+                    [0.703, 0.097, 0.0], [0.703, 0.097, 0.0]], move_time: 2.0}

@@ -388,7 +388,7 @@ def load_protocol(name_or_path: str | Path, *, short: bool = False,
     for req in ('id', 'robot', 'controller', 'trajectory', 'patient', 'trials', 'expect',
                 'seed'):
         if req not in raw:
-            raise src.error(req, f'missing (required: {TOP_KEYS[req]})')
+            raise ConfigError(f'missing (required: {TOP_KEYS[req]})', src.path, req, 1)
     if raw['id'] != path.stem:
         raise src.error('id', f'{raw["id"]!r} must equal the file name {path.stem!r}')
     short_over = raw.get('short') or {}
@@ -496,12 +496,9 @@ def _normalise(src: Source, data: dict[str, Any], robots: Mapping[str, RobotConf
     if not isinstance(tr, dict):
         raise src.error('trials', 'must be a mapping {duration, conditions, repetitions}')
     for k in tr:
-        if k not in ('duration', 'conditions', 'repetitions', 'timeout_factor', 'settle',
-                     'reset'):
+        if k not in ('duration', 'conditions', 'repetitions', 'timeout_factor', 'settle'):
             raise src.error(f'trials.{k}', 'unknown key; valid: duration, conditions, '
-                            'repetitions, timeout_factor, settle, reset')
-    if not isinstance(tr.get('reset', True), bool):
-        raise src.error('trials.reset', 'must be true or false')
+                            'repetitions, timeout_factor, settle')
     tr['duration'] = _number(src, 'trials.duration', tr.get('duration'), 0.01, 1e5)
     tr['repetitions'] = int(_number(src, 'trials.repetitions', tr.get('repetitions', 1), 1,
                                     1000, integer=True))

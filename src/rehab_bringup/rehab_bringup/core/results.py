@@ -9,6 +9,8 @@ its decimated ``series``; see docs/protocols.md "Metric names"):
 
 * ``motor_power.<joint>``: mean |effort x joint velocity|, W (seed 000 Fig. 8 and 11);
 * ``effort_rms.<joint>`` / ``effort_max.<joint>``: RMS / max |applied actuator effort|;
+* ``segment<k>.error_rms.<joint>`` / ``segment<k>.torque_peak.<joint>``: the metrics
+  node's per-segment (cycle) records, segment k of the trajectory;
 * ``final_error.<joint>``: |target - position| at the last sample (return to a posture);
 * ``assistance_rms.<joint>``: RMS of the controller's assistance effort, N*m | N;
 * ``interaction_mean.<joint>`` / ``interaction_rms.<joint>``: the person's measured effort.
@@ -100,6 +102,16 @@ def trial_metrics(summary: Mapping[str, Any]) -> dict[str, float]:
     if joints and isinstance(series, Mapping):
         for k, v in derived_from_series(series, joints).items():
             out.setdefault(k, v)
+    # Per-segment (Target.segment) records of the metrics node: cycle.error_rms.<joint> of
+    # segment k becomes segment<k>.error_rms.<joint> (a hold phase, one reach, one cycle).
+    for rec in summary.get('records') or []:
+        if not isinstance(rec, Mapping) or rec.get('scope') != 'cycle':
+            continue
+        idx = rec.get('index')
+        for k, v in (rec.get('metrics') or {}).items():
+            x = _num(v)
+            if x is not None and str(k).startswith('cycle.'):
+                out[f'segment{idx}.{str(k)[6:]}'] = x
     notes = summary.get('notes') or []
     if notes:
         out.setdefault('notes_judged', float(len(notes)))

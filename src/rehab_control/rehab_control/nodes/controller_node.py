@@ -68,13 +68,17 @@ class ControllerNode(Node):
         self.status_rate = float(declare_value(self, 'status_rate', 50.0,
                                                'controller/status rate on the robot clock, Hz'))
         self.target_timeout = float(declare_value(
-            self, 'target_timeout', 0.05, 'wall time to wait for the matching target, s'))
+            self, 'target_timeout', 0.0, 'wall time to wait for the matching target, s; 0 = '
+            '0.05 s in lock-step (use_sim_time), half a control period in real time'))
         self.blocked_lead = float(declare_value(
             self, 'blocked_lead', 0.5, 'a blocked note is active from this long before it, s'))
         self.blocked_lag = float(declare_value(
             self, 'blocked_lag', 0.5, 'and until this long after its hold ends, s'))
-        if not (self.status_rate > 0 and self.target_timeout > 0):
-            raise StartupError('status_rate and target_timeout must be > 0')
+        if not (self.status_rate > 0 and self.target_timeout >= 0):
+            raise StartupError('status_rate must be > 0 and target_timeout >= 0')
+        if self.target_timeout == 0.0:
+            lockstep = bool(self.get_parameter('use_sim_time').value)
+            self.target_timeout = 0.05 if lockstep else 0.5 / float(self.spec.control_rate)
 
         self.names = tuple(self.spec.joint_names)
         self.n = len(self.names)
@@ -93,7 +97,7 @@ class ControllerNode(Node):
         mode_config = declare_config(self, ModeConfig, 'modes.')
         prismatic = [j.kind == 'prismatic' for j in self.spec.joints]
         try:
-            self.policy = ModePolicy(mode_config, self.limit, prismatic)
+            self.policy = ModePolicy(mode_config, self.limit.tolist(), prismatic)
         except ValueError as exc:
             raise StartupError(f'modes: {exc}') from exc
         self._prismatic = prismatic
@@ -239,7 +243,11 @@ class ControllerNode(Node):
         self.notes = list(msg.notes)
 
     def _on_note_result(self, msg: NoteResult) -> None:
-        self.controller.on_note_result(bool(msg.hit), bool(msg.blocked), int(msg.lane))
+        try:
+            self.controller.on_note_result(bool(msg.hit), bool(msg.blocked), int(msg.lane))
+        except (ValueError, IndexError) as exc:
+            self.rejected += 1
+            self.get_logger().warning(f'note_result {msg.id} rejected: {exc}')
 
     def _on_reset_adaptation(self, request: Trigger.Request, response: Trigger.Response
                              ) -> Trigger.Response:

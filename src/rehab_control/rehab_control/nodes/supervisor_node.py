@@ -75,11 +75,12 @@ class SupervisorNode(Node):
         inter = list(declare_value(self, 'interaction_limit', [0.0],
                                    'interaction limit per joint; [0] = 3 x effort limit'))
         self.stale_timeout = float(declare_value(
-            self, 'stale_timeout', 0.1, 'real-time: max wall age of robot_state/command, s'))
+            self, 'stale_timeout', 0.2, 'real-time: max wall age of robot_state/command, s'))
         self.lockstep_stale_timeout = float(declare_value(
             self, 'lockstep_stale_timeout', 2.0, 'lock-step: max wall age of data, s'))
         self.dead_confirm = float(declare_value(
-            self, 'dead_confirm', 0.05, 'lost liveliness counts once the data is this old, s'))
+            self, 'dead_confirm', 0.05, 'real-time: lost liveliness counts once the data is '
+            'this old, s (lock-step: lockstep_stale_timeout)'))
         self.require_controller = bool(declare_value(
             self, 'require_controller', True, 'READY needs an effort_command publisher'))
         self.state_rate = float(declare_value(self, 'state_rate', 10.0,
@@ -220,8 +221,12 @@ class SupervisorNode(Node):
     def _confirm_dead(self, now: float) -> None:
         if self.sup.state not in _ACTIVE:
             return
+        # Lock-step: the loop legitimately stalls while a node is slow, so a lost lease is
+        # confirmed only by the long staleness bound (the sim's own watchdog holds safe
+        # torque meanwhile); real-time: by a short silence.
+        confirm = self.lockstep_stale_timeout if self.lockstep else self.dead_confirm
         for topic, reason in list(self.suspect.items()):
-            if self.watchdog.age(topic, now) > self.dead_confirm:
+            if self.watchdog.age(topic, now) > confirm:
                 self._estop(reason)
                 self.suspect.pop(topic, None)
 

@@ -176,7 +176,7 @@ def build_generator(cfg: TrajectoryConfig, n: int, current: np.ndarray,
         blocked = choose_blocked(len(song.notes), np.random.default_rng(max(cfg.seed, 0)),
                                  cfg.blocked_fraction)
         song = song.with_blocked(blocked)
-        return NoteTrajectory(song, _vec(cfg.neutral, 2, 'neutral'), cfg.rise_time,
+        return NoteTrajectory(song, _vec(cfg.neutral, 2, 'neutral').tolist(), cfg.rise_time,
                               cfg.return_time)
     if k == 'hold':
         return tr.Hold(_vec(cfg.position, n, 'position') if cfg.position else current)

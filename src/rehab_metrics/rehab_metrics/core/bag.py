@@ -775,7 +775,9 @@ class BagReader:
         self.start_ns: int = min(starts) if starts else 0
         self.end_ns: int = max(ends) if ends else 0
         self.message_count = sum(f.message_count for f in self._files)
-        self._typestore, self._unknown = self._build_typestore()
+        # Built on first use: parsing the definitions costs ~0.1 s per type, and raw
+        # readers (replay) never need it.
+        self._types: tuple[Any, set[str]] | None = None
 
     # -- opening ---------------------------------------------------------------------------
 
@@ -901,6 +903,11 @@ class BagReader:
             return {str(k): str(v) for k, v in custom.items()}
         return {}
 
+    def _typestore(self) -> tuple[Any, set[str]]:
+        if self._types is None:
+            self._types = self._build_typestore()
+        return self._types
+
     def _build_typestore(self) -> tuple[Any, set[str]]:
         from rosbags.typesys import Stores, get_typestore
         from rosbags.typesys.msg import get_types_from_msg
@@ -995,8 +1002,9 @@ class BagReader:
                  start_ns: int | None = None) -> Iterator[BagMessage]:
         """Deserialized messages (rosbags dataclasses); unknown types are skipped (see
         ``report.errors``)."""
+        _, unknown = self._typestore()
         for m in self._raw(topics, start_ns):
-            if m.msgtype in self._unknown:
+            if m.msgtype in unknown:
                 continue
             try:
                 msg = self._decode(m.data, m.msgtype)
@@ -1017,9 +1025,10 @@ class BagReader:
         # message; rosbags' own deserialize_cdr refuses those.
         if len(data) < 4 or data[:2] not in (b'\x00\x00', b'\x00\x01'):
             raise ValueError('not CDR: bad encapsulation header')
-        msgdef = self._typestore.get_msgdef(msgtype)
+        store, _ = self._typestore()
+        msgdef = store.get_msgdef(msgtype)
         func = msgdef.deserialize_cdr_le if data[1] else msgdef.deserialize_cdr_be
-        msg, pos = func(data[4:], 0, msgdef.cls, self._typestore)
+        msg, pos = func(data[4:], 0, msgdef.cls, store)
         if pos + 4 > len(data):
             raise ValueError(f'{len(data)} bytes are shorter than a {msgtype}')
         return msg

@@ -134,47 +134,98 @@ def position_error(target: ArrayLike, actual: ArrayLike) -> PositionError:
                          mean_abs=float(np.mean(np.abs(e))), n=int(e.size))
 
 
+class _TrackingSums:
+    """Running sums of :class:`TrackingAccumulator` (one per fold of a batch of samples)."""
+
+    def __init__(self, n: int) -> None:
+        self.count = 0
+        self.sum_d = np.zeros(n)
+        self.sum_a = np.zeros(n)
+        self.sum_e2 = np.zeros(n)
+        self.sum_abs = np.zeros(n)
+        self.max_abs = np.zeros(n)
+        self.max_pos = np.full(n, -math.inf)
+        self.min_pos = np.full(n, math.inf)
+        self.max_force = np.full(n, -math.inf)
+        self.work = np.zeros(n)
+        self.prev: FloatArray | None = None
+
+    def copy(self) -> _TrackingSums:
+        out = _TrackingSums(0)
+        out.__dict__.update({k: (v.copy() if isinstance(v, np.ndarray) else v)
+                             for k, v in self.__dict__.items()})
+        return out
+
+    def fold(self, rows: list[tuple[FloatArray, FloatArray, FloatArray]]) -> None:
+        d = np.array([r[0] for r in rows])
+        a = np.array([r[1] for r in rows])
+        f = np.array([r[2] for r in rows])
+        e = d - a
+        ae = np.abs(e)
+        self.count += len(rows)
+        self.sum_d += d.sum(axis=0)
+        self.sum_a += a.sum(axis=0)
+        self.sum_e2 += (e * e).sum(axis=0)
+        self.sum_abs += ae.sum(axis=0)
+        self.max_abs = np.maximum(self.max_abs, ae.max(axis=0))
+        self.max_pos = np.maximum(self.max_pos, a.max(axis=0))
+        self.min_pos = np.minimum(self.min_pos, a.min(axis=0))
+        self.max_force = np.maximum(self.max_force, f.max(axis=0))
+        path = a if self.prev is None else np.vstack([self.prev[None, :], a])
+        fw = f[1:] if self.prev is None else f
+        if path.shape[0] > 1:
+            self.work += (fw * np.diff(path, axis=0)).sum(axis=0)
+        self.prev = a[-1].copy()
+
+
 class TrackingAccumulator:
     """Streaming P, ROM, S, W and position error for n joints (seed 000 and seed 002).
 
     ``update(target, position, force)`` takes arrays of shape (n,): desired and measured
     positions (rad | m) and the force used for S and W (any unit; the caller names it).
     The results equal the batch functions above on the stacked samples.
+
+    Samples are folded into the running sums in fixed batches of ``BATCH`` (vectorised: a
+    1 kHz stream must cost little); reading a result folds the pending samples into a copy,
+    so when and how often results are read never changes the arithmetic (live = offline).
     """
+
+    BATCH = 256
 
     def __init__(self, n: int) -> None:
         if n <= 0:
             raise MetricInputError(f'a tracking accumulator needs at least one joint, got {n}')
         self.n = n
         self.count = 0
-        self._sum_d = np.zeros(n)
-        self._sum_a = np.zeros(n)
-        self._sum_e2 = np.zeros(n)
-        self._sum_abs = np.zeros(n)
-        self._max_abs = np.zeros(n)
-        self._max_pos = np.full(n, -math.inf)
-        self._min_pos = np.full(n, math.inf)
-        self._max_force = np.full(n, -math.inf)
-        self._work = np.zeros(n)
-        self._prev: FloatArray | None = None
+        self._sums = _TrackingSums(n)
+        self._rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
 
     def update(self, target: FloatArray, position: FloatArray, force: FloatArray) -> None:
-        for name, arr in (('target', target), ('position', position), ('force', force)):
-            if arr.shape != (self.n,):
-                raise MetricInputError(f'{name} has shape {arr.shape}, expected ({self.n},)')
-        e = target - position
-        self._sum_d += target
-        self._sum_a += position
-        self._sum_e2 += e * e
-        self._sum_abs += np.abs(e)
-        self._max_abs = np.maximum(self._max_abs, np.abs(e))
-        self._max_pos = np.maximum(self._max_pos, position)
-        self._min_pos = np.minimum(self._min_pos, position)
-        self._max_force = np.maximum(self._max_force, force)
-        if self._prev is not None:
-            self._work += force * (position - self._prev)
-        self._prev = position.copy()
+        shape = (self.n,)
+        if target.shape != shape or position.shape != shape or force.shape != shape:
+            raise MetricInputError(
+                f'target, position and force must have shape ({self.n},), got '
+                f'{target.shape}, {position.shape}, {force.shape}')
+        self._rows.append((target, position, force))
         self.count += 1
+        if len(self._rows) >= self.BATCH:
+            self._sums.fold(self._rows)
+            self._rows = []
+
+    def clone(self) -> TrackingAccumulator:
+        """An independent copy (the pending sample arrays are shared: never mutated)."""
+        out = TrackingAccumulator(self.n)
+        out.count = self.count
+        out._sums = self._sums.copy()
+        out._rows = list(self._rows)
+        return out
+
+    def _view(self) -> _TrackingSums:
+        if not self._rows:
+            return self._sums
+        view = self._sums.copy()
+        view.fold(self._rows)
+        return view
 
     def _per_joint(self, values: FloatArray) -> list[float]:
         if self.count == 0:
@@ -182,32 +233,35 @@ class TrackingAccumulator:
         return [float(v) for v in values]
 
     def motor_function_index(self) -> list[float]:
+        v = self._view()
         out = []
-        for sd, sa in zip(self._sum_d, self._sum_a, strict=True):
+        for sd, sa in zip(v.sum_d, v.sum_a, strict=True):
             out.append(math.nan if self.count == 0 or sd == 0.0
                        else 1.0 - abs(float(sd) - float(sa)) / float(sd))
         return out
 
     def rom_max(self) -> list[float]:
-        return self._per_joint(self._max_pos)
+        return self._per_joint(self._view().max_pos)
 
     def rom_min(self) -> list[float]:
-        return self._per_joint(self._min_pos)
+        return self._per_joint(self._view().min_pos)
 
     def strength(self) -> list[float]:
-        return self._per_joint(self._max_force)
+        return self._per_joint(self._view().max_force)
 
     def work(self) -> list[float]:
-        return self._per_joint(self._work)
+        return self._per_joint(self._view().work)
 
     def error_rms(self) -> list[float]:
-        return self._per_joint(np.sqrt(self._sum_e2 / max(self.count, 1)))
+        v = self._view()
+        return self._per_joint(np.sqrt(v.sum_e2 / max(self.count, 1)))
 
     def error_max(self) -> list[float]:
-        return self._per_joint(self._max_abs)
+        return self._per_joint(self._view().max_abs)
 
     def error_mean_abs(self) -> list[float]:
-        return self._per_joint(self._sum_abs / max(self.count, 1))
+        v = self._view()
+        return self._per_joint(v.sum_abs / max(self.count, 1))
 
 
 # ------------------------------------------------------------------------------------------

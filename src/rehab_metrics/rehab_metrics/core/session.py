@@ -86,6 +86,10 @@ class Kind(enum.IntEnum):
     ROBOT_STATE = 4
 
 
+# Plain module constants: Enum attribute access is slow on a 1 kHz path.
+_RS, _TG, _NT, _SV, _ST = (Kind.ROBOT_STATE, Kind.TARGET, Kind.NOTES, Kind.SUPERVISOR,
+                           Kind.STATUS)
+
 _TOPICS = {
     'robot_state': Kind.ROBOT_STATE,
     'target': Kind.TARGET,
@@ -142,9 +146,9 @@ class AnalyzerConfig:
                              'strength and work indices; empty = all', '')
     finger_joints: tuple[int, ...] = _p((0, 1), 'joint indices of the [index, middle] '
                                         'fingers for note judging', '', (0, 64))
-    note_time_origin: str = _p('trial_start', "Note.time is seconds since the trial's "
-                               "first active target ('trial_start') or on the stamp clock "
-                               "('clock')", '')
+    note_time_origin: str = _p('clock', "Note.time is on the stamp clock ('clock', as the "
+                               "trajectory node publishes it) or seconds since the trial's "
+                               "first active target ('trial_start')", '')
     torque_source: str = _p('assistance', "cycle torque: controller/status assistance "
                             "effort ('assistance', robot effort until a status arrives) "
                             "or robot_state effort ('effort')", '')
@@ -206,6 +210,7 @@ class _Values:
 @dataclass(frozen=True)
 class _StateEv:
     t: float
+    tick: int
     names: tuple[str, ...]
     robot: str
     position: FloatArray
@@ -269,7 +274,7 @@ def _arr(msg: Any, name: str, n: int | None, allow_empty: bool = False) -> Float
         return a
     if n is not None and a.size != n:
         raise MalformedMessageError(f'field {name!r} has {a.size} values for {n} names')
-    if not np.all(np.isfinite(a)):
+    if not math.isfinite(float(a.sum())):   # NaN / inf anywhere make the sum non-finite
         raise MalformedMessageError(f'field {name!r} holds NaN or inf')
     return a
 
@@ -283,7 +288,7 @@ def _names(msg: Any, attr: str = 'name') -> tuple[str, ...]:
 
 def _parse(kind: Kind, msg: Any) -> Any:
     t = _stamp(msg)
-    if kind is Kind.ROBOT_STATE:
+    if kind is _RS:
         names = _names(msg)
         if not names:
             raise MalformedMessageError('robot_state has no joint names')
@@ -293,10 +298,11 @@ def _parse(kind: Kind, msg: Any) -> Any:
         inter = _arr(msg, 'interaction', n, allow_empty=True)
         snames = _names(msg, 'sensor_name')
         svals = _arr(msg, 'sensor_value', len(snames))
-        return _StateEv(t, names, str(getattr(msg, 'robot', '')), pos,
+        return _StateEv(t, int(getattr(msg, 'tick', 0)), names, str(getattr(msg, 'robot', '')),
+                        pos,
                         eff if eff.size else np.zeros(n), inter if inter.size else np.zeros(n),
                         tuple(zip(snames, (float(v) for v in svals), strict=True)))
-    if kind is Kind.TARGET:
+    if kind is _TG:
         names = _names(msg)
         pos = _arr(msg, 'position', len(names))
         try:
@@ -304,7 +310,7 @@ def _parse(kind: Kind, msg: Any) -> Any:
                              int(msg.space) == SPACE_JOINT)
         except (AttributeError, TypeError, ValueError) as exc:
             raise MalformedMessageError(f'target fields unreadable ({exc})') from exc
-    if kind is Kind.NOTES:
+    if kind is _NT:
         notes = []
         try:
             for n in msg.notes:
@@ -318,7 +324,7 @@ def _parse(kind: Kind, msg: Any) -> Any:
         except (AttributeError, TypeError, ValueError) as exc:
             raise MalformedMessageError(f'notes unreadable ({exc})') from exc
         return _NotesEv(t, tuple(notes))
-    if kind is Kind.SUPERVISOR:
+    if kind is _SV:
         try:
             return _SupEv(t, int(msg.state), int(msg.assistance_count),
                           float(msg.assistance_time), str(msg.session_id), str(msg.protocol),
@@ -353,6 +359,18 @@ class _Trial:
         self.notes_seen = False
         self.cycle_start = 0
 
+    def clone(self) -> _Trial:
+        """Independent copy; the per-sample arrays are shared (they are never mutated)."""
+        out = copy.copy(self)
+        out.tracking = self.tracking.clone()
+        out.sensor_max = list(self.sensor_max)
+        out.sensor_work = list(self.sensor_work)
+        out.t, out.pos, out.ref = list(self.t), list(self.pos), list(self.ref)
+        out.torque, out.seg = list(self.torque), list(self.seg)
+        out.torque_kinds = set(self.torque_kinds)
+        out.judge = copy.deepcopy(self.judge)
+        return out
+
 
 class SessionAnalyzer:
     """Streaming analysis of one session.
@@ -369,6 +387,7 @@ class SessionAnalyzer:
         self.config = config or AnalyzerConfig()
         self.judge_config = judge_config or JudgeConfig()
         self._heap: list[tuple[float, int, int, Any]] = []
+        self._kinds: dict[str, tuple[Kind | None, str]] = {}
         self._seq = 0
         self._newest = -math.inf
         # Both per-tick streams are always waited for: without targets nothing is scored,
@@ -382,6 +401,9 @@ class SessionAnalyzer:
         self.skipped: dict[str, int] = {}
         self.late = 0
         self.untracked = 0
+        self.missing_ticks = 0
+        self.duplicates = 0
+        self._last_tick: tuple[int, float] | None = None
         self.robot = ''
         self.names: tuple[str, ...] = ()
         self.channels: tuple[str, ...] = ()
@@ -412,12 +434,15 @@ class SessionAnalyzer:
         metrics (stamps order everything) and only kept in the API for the callers' sake."""
         if self.finished:
             raise RuntimeError('the analyzer has finished; build a new one for more data')
-        kind = classify_topic(topic)
+        cached = self._kinds.get(topic)
+        if cached is None:
+            k = classify_topic(topic)
+            cached = self._kinds[topic] = (k, k.name.lower() if k is not None else '')
+        kind, key = cached
         if kind is None:
             if not is_derived_topic(topic):
                 self.skipped[topic] = self.skipped.get(topic, 0) + 1
             return []
-        key = kind.name.lower()
         self.received[key] = self.received.get(key, 0) + 1
         try:
             ev = _parse(kind, msg)
@@ -432,7 +457,7 @@ class SessionAnalyzer:
         heapq.heappush(self._heap, (ev.t, int(kind), self._seq, ev))
         self._seq += 1
         self._newest = max(self._newest, ev.t)
-        if kind in (Kind.ROBOT_STATE, Kind.TARGET):
+        if kind is _RS or kind is _TG:
             self._newest_tick[kind] = max(self._newest_tick[kind], ev.t)
         # Watermark: both per-tick streams must have reached a stamp before
         # it is processed (a burst of states must wait for its targets), but a stream that
@@ -487,6 +512,16 @@ class SessionAnalyzer:
 
     def _sample(self, ev: _StateEv) -> list[Record]:
         out: list[Record] = []
+        # Tick bookkeeping: a re-published state (same tick and stamp) counts once; a jump
+        # in the tick means states were lost before they reached us.
+        last = self._last_tick
+        if last is not None:
+            if ev.tick == last[0] and ev.t == last[1]:
+                self.duplicates += 1
+                return out
+            if ev.tick > last[0] + 1:
+                self.missing_ticks += ev.tick - last[0] - 1
+        self._last_tick = (ev.tick, ev.t)
         if not self.names:
             self.names = ev.names
             self.robot = ev.robot
@@ -788,9 +823,28 @@ class SessionAnalyzer:
         """The whole session as JSON-ready data (NaN -> None), as if the stream ended now."""
         done = self
         if not self.finished:
-            done = copy.deepcopy(self)
+            done = self._clone()
             done.finish()
         out: dict[str, Any] = json_safe(done._summary_dict())
+        return out
+
+    def _clone(self) -> SessionAnalyzer:
+        """A copy that can be finished without touching this one. Cheap: containers are
+        copied, the immutable events, records and sample arrays inside them are shared."""
+        out = copy.copy(self)
+        out._heap = list(self._heap)
+        out._newest_tick = dict(self._newest_tick)
+        out.received, out.rejected = dict(self.received), dict(self.rejected)
+        out.reject_examples, out.skipped = list(self.reject_examples), dict(self.skipped)
+        out.assistance = copy.deepcopy(self.assistance)
+        out._trial = self._trial.clone() if self._trial is not None else None
+        out._pending_notes = list(self._pending_notes)
+        out.trials, out.records, out.outcomes = (list(self.trials), list(self.records),
+                                                 list(self.outcomes))
+        out._session = self._session.clone() if self._session is not None else None
+        out._session_sensor_max = list(self._session_sensor_max)
+        out._session_sensor_work = list(self._session_sensor_work)
+        out._series = {k: list(v) for k, v in self._series.items()}
         return out
 
     def _summary_dict(self) -> dict[str, Any]:
@@ -831,7 +885,9 @@ class SessionAnalyzer:
             'records': [r.as_dict() for r in self.records],
             'input': {'received': self.received, 'rejected': self.rejected,
                       'reject_examples': self.reject_examples, 'skipped_topics': self.skipped,
-                      'late': self.late, 'untracked_samples': self.untracked},
+                      'late': self.late, 'untracked_samples': self.untracked,
+                      'missing_ticks': self.missing_ticks,
+                      'duplicate_states': self.duplicates},
             'config': {'analyzer': _config_dict(self.config),
                        'notes': _config_dict(self.judge_config)},
         }

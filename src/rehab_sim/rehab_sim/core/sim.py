@@ -804,17 +804,22 @@ class Simulator:
             out = scaled
         return np.minimum(np.maximum(out, -lim), lim), limited
 
-    def step(self, missed: bool = False) -> SimState:
+    def step(self, missed: bool = False, command_age: float | None = None) -> SimState:
         """Advance one control tick (``substeps`` physics steps) and return the new state.
 
-        ``missed``: lock-step - the answer to the previous state did not arrive in time
-        (counted in deadline_misses, STATUS_LOCKSTEP_MISS on this state).
+        Args:
+            missed: lock-step - the answer to the previous state did not arrive in time
+                (counted in deadline_misses, STATUS_LOCKSTEP_MISS on this state).
+            command_age: s since the last accepted command as measured by the caller (a
+                real-time driver measures it on its wall clock, where ticks may overrun);
+                None: ``(tick - command tick) / control_rate`` (sim time, lock-step).
         """
         status = 0
         if missed:
             self.deadline_misses += 1
             status |= Status.LOCKSTEP_MISS
-        age = (self.tick - self._last_cmd_tick) * self._dt
+        age = ((self.tick - self._last_cmd_tick) * self._dt if command_age is None
+               else float(command_age))
         stale = not self._has_cmd or age > self._age_limit
         if self._fault:
             mode = 'off'

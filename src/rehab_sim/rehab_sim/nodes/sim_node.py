@@ -191,6 +191,8 @@ class SimNode(Node):
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
         self.period_ns = int(round(1e9 / self.robot.control_rate))
+        self._msgs = convert.StateMessages(self.robot, cfg.frame_id)
+        self._clock_msg = Clock()
 
         qos = contract.control_qos()
         self.pub_state = self.create_publisher(RobotState, contract.ROBOT_STATE, qos)
@@ -213,6 +215,7 @@ class SimNode(Node):
         self.create_service(SetPatient, 'set_patient', self._on_set_patient)
 
         self._answered_tick = -1       # tick of the last command received (any verdict)
+        self._accepted_ns = 0          # wall time of the last accepted command (real time)
         self._target_seen = False
         self._target_stamp_ns = -1
         self._reset_pending = False
@@ -256,6 +259,8 @@ class SimNode(Node):
     def _on_command(self, msg: EffortCommand) -> None:
         tick, names, effort = convert.command_from_msg(msg)
         reason = self.sim.submit_command(tick, names, effort)
+        if reason is None:
+            self._accepted_ns = time.monotonic_ns()
         if tick == self.sim.tick:
             self._answered_tick = tick
         if reason is not None:
@@ -319,11 +324,13 @@ class SimNode(Node):
     def _publish(self, state: SimState) -> None:
         stamp = self._stamp(state)
         if self.pub_clock is not None:
-            self.pub_clock.publish(Clock(clock=stamp))
-        self.pub_state.publish(convert.state_to_msg(state, self.robot, stamp,
-                                                    self.cfg.frame_id))
-        self.pub_joint.publish(convert.state_to_joint_state(state, self.robot, stamp))
-        self.pub_wrench.publish(convert.state_to_wrench(state, self.robot, stamp))
+            self._clock_msg.clock = stamp
+            self.pub_clock.publish(self._clock_msg)
+        out = self._msgs
+        out.fill(state, stamp)
+        self.pub_state.publish(out.state)
+        self.pub_joint.publish(out.joints)
+        self.pub_wrench.publish(out.wrench)
 
     def _diagnostics(self, now: float) -> None:
         elapsed = now - self._window_t
@@ -455,7 +462,9 @@ class SimNode(Node):
             k = self.sim.tick
             if self._controller_present() and self._answered_tick != k and k > 0:
                 self.sim.count_overrun()   # the answer to state k is late
-            state = self.sim.step()
+            # Real time: the watchdog runs on the wall clock (ticks may overrun).
+            age = (time.monotonic_ns() - self._accepted_ns) * 1e-9
+            state = self.sim.step(command_age=age)
             self._window_ticks += 1
             self._publish(state)
             self._diagnostics(time.monotonic())

@@ -15,17 +15,20 @@ controller:
                        max_torque: [50.0, 20.0, 10.0]}}
 trajectory:
   exercise: lowerlimb_posture
-  params: {position: [0.703, 0.097, 0.0]}
 patient:
   profile: relaxed          # no subject in the exoskeleton
   subjects: 1
   seed: 0
 sim:
-  initial_position: [0.703, 0.097, 0.0]   # the fixed posture of seed 004 sec. 4.5
-  disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 10.0, start: 1.0, ramp: 1.0,
-                  hold: 1.0}]
+  # Disturbance: ramp 2-3 s, 10 N*m held 3-7 s (seed: 1 s; longer so that the whole of
+  # trajectory segment 2, 4-6 s, lies in the steady part), ramp down 7-8 s.
+  # Where the relaxed leg rests with zero torque (the graph idles transparent before the
+  # session starts); the exercise then moves to the posture and holds it.
+  initial_position: [0.0, 1.607, 0.785]
+  disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 10.0, start: 2.0, ramp: 1.0,
+                  hold: 4.0}]
 trials:
-  duration: 5.0
+  duration: 10.0
   settle: 0.0
   conditions:
     -
@@ -48,68 +51,68 @@ trials:
       set:
         controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: A-4
       vars: {ctrl: A, design_error: 0.07, max: 4}
       set:
         controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: A-7
       vars: {ctrl: A, design_error: 0.07, max: 7}
       set:
         controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: B-1
       vars: {ctrl: B, design_error: 0.05, max: 1}
       set:
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: B-4
       vars: {ctrl: B, design_error: 0.05, max: 4}
       set:
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: B-7
       vars: {ctrl: B, design_error: 0.05, max: 7}
       set:
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: C-1
       vars: {ctrl: C, design_error: 0.03, max: 1}
       set:
         controller.design.exp_gains: {slope: [300.0, 300.0, 300.0],
                                       max_error: [0.03, 0.03, 0.03],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: C-4
       vars: {ctrl: C, design_error: 0.03, max: 4}
       set:
         controller.design.exp_gains: {slope: [300.0, 300.0, 300.0],
                                       max_error: [0.03, 0.03, 0.03],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 4.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
     - name: C-7
       vars: {ctrl: C, design_error: 0.03, max: 7}
       set:
         controller.design.exp_gains: {slope: [300.0, 300.0, 300.0],
                                       max_error: [0.03, 0.03, 0.03],
                                       max_torque: [50.0, 20.0, 10.0]}
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 7.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]
 expect:
-  - check: position_error_max.ankle[max=10] within 30% of design_error
+  - check: segment2.error_rms.ankle[max=10] within 30% of design_error
     for_each: ctrl
     why: at 10 N*m the ankle error approaches the design e_max of each controller
-  - check: position_error_max.ankle[ctrl=A, max=10] > position_error_max.ankle[ctrl=B, max=10] > position_error_max.ankle[ctrl=C, max=10]
+  - check: segment2.error_rms.ankle[ctrl=A, max=10] > segment2.error_rms.ankle[ctrl=B, max=10] > segment2.error_rms.ankle[ctrl=C, max=10]
     why: controller A allows the largest error, C the smallest
-  - check: position_error_max.ankle[ctrl=B, max=10] > position_error_max.ankle[ctrl=B, max=1]
+  - check: segment2.error_rms.ankle[ctrl=B, max=10] > segment2.error_rms.ankle[ctrl=B, max=1]
     why: a larger disturbance torque gives a larger error
 short:
   trials.conditions:
@@ -129,5 +132,5 @@ short:
     - name: B-1
       vars: {ctrl: B, design_error: 0.05, max: 1}
       set:
-        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 1.0,
-                            ramp: 1.0, hold: 1.0}]
+        sim.disturbance: [{type: ramp_hold_ramp, joint: ankle, max: 1.0, start: 2.0,
+                            ramp: 1.0, hold: 4.0}]

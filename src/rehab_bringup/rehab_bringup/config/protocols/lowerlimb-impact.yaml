@@ -19,15 +19,17 @@ patient:
   subjects: 1
   seed: 0
 sim:
-  initial_position: [0.703, 0.097, 0.0]   # the fixed posture of seed 004 sec. 4.5
+  # Where the relaxed leg rests with zero torque (the graph idles transparent before the
+  # session starts); the exercise then moves to the posture and holds it.
+  initial_position: [0.0, 1.607, 0.785]
   # A short hard blow at the foot, mapped to the three joints (N*m): enough to exceed the
   # knee and ankle torque limits.
   disturbance:
-    - {type: impulse, joint: hip, magnitude: 60.0, start: 1.0, duration: 0.05}
-    - {type: impulse, joint: knee, magnitude: 40.0, start: 1.0, duration: 0.05}
-    - {type: impulse, joint: ankle, magnitude: 25.0, start: 1.0, duration: 0.05}
+    - {type: impulse, joint: hip, magnitude: 60.0, start: 4.0, duration: 0.05}
+    - {type: impulse, joint: knee, magnitude: 40.0, start: 4.0, duration: 0.05}
+    - {type: impulse, joint: ankle, magnitude: 25.0, start: 4.0, duration: 0.05}
 trials:
-  duration: 5.0
+  duration: 10.0
   settle: 0.0
   conditions:
     - name: low
@@ -57,4 +59,4 @@ expect:
     for_each: level
     why: the ankle returns to its posture after the impact
 short:
-  trials.duration: 4.0
+  trials.duration: 10.0

@@ -1,0 +1,226 @@
+"""Protocol, robot and exercise configuration: every file validates; bad files say where."""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+import pytest
+import yaml
+
+from rehab_bringup.core.graph import NODE_ROLES, robot_graph, trial_graph
+from rehab_bringup.core.protocol import (
+    Mode,
+    config_dir,
+    list_protocols,
+    load_exercises,
+    load_protocol,
+    load_robots,
+)
+from rehab_bringup.errors import ConfigError
+from rehab_bringup.validate import validate_node_params
+
+SPEC_PROTOCOLS = {'elbow-impedance', 'elbow-follow', 'elbow-metrics', 'rehabroby-dob',
+                  'rehabroby-tasks', 'finger-game', 'finger-aan', 'arm-reaching',
+                  'lowerlimb-disturbance', 'lowerlimb-impact', 'lowerlimb-activities'}
+LAUNCH_DIR = Path(__file__).resolve().parents[2] / 'src' / 'rehab_bringup' / 'launch'
+
+
+def test_every_spec_protocol_has_a_file() -> None:
+    assert set(list_protocols()) == SPEC_PROTOCOLS
+
+
+@pytest.mark.parametrize('name', sorted(SPEC_PROTOCOLS))
+@pytest.mark.parametrize('short', [False, True])
+def test_protocol_validates(name: str, short: bool) -> None:
+    p = load_protocol(name, short=short)
+    validate_node_params(p)
+    assert p.trials and p.expectations
+    assert p.seed['document'] in ('000', '002', '003', '004')
+    for t in p.trials:
+        nodes = trial_graph(t, bag_dir='/tmp/x', robot_config=p.robot)
+        assert [n.role for n in nodes] == list(NODE_ROLES)
+        assert all(n.parameters['robot'] == p.data['robot'] for n in nodes)
+
+
+@pytest.mark.parametrize('name', sorted(SPEC_PROTOCOLS))
+def test_short_variant_is_shorter_and_checks_the_same_assertions(name: str) -> None:
+    full, short = load_protocol(name), load_protocol(name, short=True)
+    assert short.total_sim_time() <= full.total_sim_time()
+    assert [e.assertion.text for e in short.expectations] == \
+        [e.assertion.text for e in full.expectations]
+
+
+def test_short_set_fits_the_ci_budget() -> None:
+    # Lock-step runs at a few hundred ticks per second of wall time here: keep the whole
+    # short set's session time bounded (the measured wall times are in docs/protocols.md).
+    total = sum(load_protocol(n, short=True).total_sim_time() for n in SPEC_PROTOCOLS)
+    assert total < 700.0
+
+
+def test_modes_equal_the_message_constants() -> None:
+    from rehab_interfaces.msg import SessionState
+    assert Mode.PASSIVE == SessionState.MODE_PASSIVE
+    assert Mode.ACTIVE_ASSIST == SessionState.MODE_ACTIVE_ASSIST
+    assert Mode.RESISTIVE == SessionState.MODE_RESISTIVE
+
+
+def test_robots_yaml_covers_every_robot_and_copies_no_limits() -> None:
+    from rehab_sim.core.robots import get_robot, robot_names
+    robots = load_robots()
+    assert set(robots) == set(robot_names())
+    text = (config_dir() / 'robots.yaml').read_text()
+    for key in ('effort_limit_', 'velocity_limit', 'lower', 'upper'):
+        assert not re.search(rf'^\s*{key}\s*:', text, re.M)
+    for name, rc in robots.items():
+        spec = get_robot(name)
+        ratio = 1.0 / (rc.control_rate * spec.physics_dt)
+        assert abs(ratio - round(ratio)) < 1e-9, name
+
+
+def test_design_procedures_fill_the_gains() -> None:
+    p = load_protocol('rehabroby-dob')
+    g = p.data['controller']['gains']
+    # Seed 002 Table 4.1, theta4: k_p = 12.6301 A/rad, k_d = 5.0435 A*s/rad.
+    assert g['k_p'][3] == pytest.approx(12.6301, rel=1e-3)
+    assert g['k_d'][3] == pytest.approx(5.0435, rel=1e-3)
+    q = load_protocol('lowerlimb-disturbance')
+    by_name = {t.condition: t.config['controller']['gains'] for t in q.trials}
+    # Seed 004 Table 6 (ankle): A 0.81 / 37.01, B 3.98 / 25.13, C 43.42 / 6.91.
+    for cond, k1, k2 in (('A-10', 0.81, 37.01), ('B-10', 3.98, 25.13), ('C-10', 43.42, 6.91)):
+        assert by_name[cond]['k1'][2] == pytest.approx(k1, rel=2e-3, abs=0.01)
+        assert by_name[cond]['k2'][2] == pytest.approx(k2, rel=2e-3, abs=0.01)
+
+
+def test_exercises_validate() -> None:
+    _, ex = load_exercises()
+    assert 'elbow_flexion_20s' in ex
+
+
+def test_subjects_and_patient_overrides() -> None:
+    p = load_protocol('elbow-metrics', subjects=2)
+    assert len(p.trials) == 2 * 5
+    assert len({t.patient_seed for t in p.trials}) == 2
+    q = load_protocol('elbow-follow', patient='moderate')
+    assert [t.config['patient']['profile'] for t in q.trials] == ['moderate', 'relaxed']
+
+
+# --- bad configurations ---------------------------------------------------------------------
+
+GOOD = load_protocol('elbow-follow').path
+
+
+def _write(tmp_path: Path, edit: dict, name: str = 'bad-proto') -> Path:
+    data = yaml.safe_load(Path(GOOD).read_text())
+    data['id'] = name
+    for key, value in edit.items():
+        cur = data
+        parts = key.split('.')
+        for part in parts[:-1]:
+            cur = cur.setdefault(part, {})
+        if value is None:
+            cur.pop(parts[-1], None)
+        else:
+            cur[parts[-1]] = value
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+@pytest.mark.parametrize('edit, key, words', [
+    ({'robot': 'toaster'}, 'robot', 'unknown robot'),
+    ({'mode': 'sleepy'}, 'mode', 'unknown mode'),
+    ({'controller.name': 'magic'}, 'controller.name', 'unknown controller'),
+    ({'controller.gains.imp_stifness': [1.0]}, 'controller.gains', 'imp_stifness'),
+    ({'controller.gains.feedback_gain': [-5.0]}, 'controller.gains', 'outside'),
+    ({'patient.profile': 'zombie'}, 'patient.profile', 'unknown patient profile'),
+    ({'patient.subjects': 0}, 'patient.subjects', 'outside'),
+    ({'patient.overrides': {'strength': -1.0}}, 'patient.overrides.strength', 'strength'),
+    ({'trials.duration': 'long'}, 'trials.duration', 'must be a number'),
+    ({'trajectory': {'kind': 'spiral'}}, 'trajectory.kind', 'unknown trajectory kind'),
+    ({'expect': ['effort_rms.elbow[follows=1] <']}, 'expect[0]', 'column'),
+    ({'expect': ['x[speed=1] < 1']}, 'expect[0]', 'selector key'),
+    ({'colour': 'blue'}, 'colour', 'unknown key'),
+    ({'seed': None}, 'seed', 'missing'),
+])
+def test_bad_config_points_at_file_and_key(tmp_path: Path, edit: dict, key: str,
+                                           words: str) -> None:
+    path = _write(tmp_path, edit)
+    with pytest.raises(ConfigError) as err:
+        load_protocol(path)
+    msg = str(err.value)
+    assert msg.startswith(str(path)), msg
+    assert err.value.key.startswith(key), msg
+    assert words in msg, msg
+    assert re.match(rf'{re.escape(str(path))}:\d+: ', msg), msg
+
+
+def test_bad_node_parameter_points_at_file_and_key(tmp_path: Path) -> None:
+    path = _write(tmp_path, {'trajectory': {'kind': 'sinusoid',
+                                            'params': {'amplitud': [2.0]}}})
+    with pytest.raises(ConfigError) as err:
+        validate_node_params(load_protocol(path))
+    assert err.value.key == 'trajectory.params.amplitud'
+    assert str(err.value).startswith(f'{path}:')
+
+
+def test_id_must_match_the_file_name(tmp_path: Path) -> None:
+    path = _write(tmp_path, {}, name='other')
+    text = path.read_text().replace('id: other', 'id: something-else')
+    path.write_text(text)
+    with pytest.raises(ConfigError, match='must equal the file name'):
+        load_protocol(path)
+
+
+def test_invalid_yaml_gives_the_line(tmp_path: Path) -> None:
+    path = tmp_path / 'broken.yaml'
+    path.write_text('id: broken\nrobot: [elbow\n')
+    with pytest.raises(ConfigError) as err:
+        load_protocol(path)
+    assert err.value.line is not None and 'not valid YAML' in str(err.value)
+
+
+# --- launch files ---------------------------------------------------------------------------
+
+def _launch_nodes(path: Path) -> list[tuple[str, str, str]]:
+    tree = ast.parse(path.read_text())
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'Node':
+            kw = {k.arg: k.value for k in node.keywords}
+            out.append(tuple(ast.literal_eval(kw[k]) for k in ('package', 'executable',
+                                                               'name')))
+    return out
+
+
+@pytest.mark.parametrize('robot', sorted(load_robots()))
+def test_robot_launch_file_matches_the_graph_description(robot: str) -> None:
+    path = LAUNCH_DIR / f'{robot}.launch.py'
+    expected = [(n.package, n.executable, n.name) for n in robot_graph(robot, load_robots())]
+    assert _launch_nodes(path) == expected
+    assert f"ROBOT = '{robot}'" in path.read_text()
+
+
+def test_session_launch_file_matches_the_trial_graph() -> None:
+    p = load_protocol('elbow-follow')
+    expected = [(n.package, n.executable, n.name)
+                for n in trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot)]
+    assert _launch_nodes(LAUNCH_DIR / 'session.launch.py') == expected
+
+
+def test_launch_parameters_come_from_the_description() -> None:
+    from rehab_bringup.launch_description import robot_parameters, session_parameters
+    params = robot_parameters('lowerlimb')
+    assert params['controller']['controller'] == 'exp_impedance'
+    assert set(params) == {n[2] for n in NODE_ROLES.values()}
+    s = session_parameters('rehabroby-dob', trial=1)
+    assert s['controller']['gains.use_estimator'] is True
+    assert 'sinusoid' in s['sim']['disturbance']
+
+
+def test_running_md_maps_every_executable() -> None:
+    text = (Path(__file__).resolve().parents[2] / 'docs' / 'running.md').read_text()
+    for package, executable, _ in NODE_ROLES.values():
+        assert f'ros2 run {package} {executable}' in text
+    assert 'ros2 run rehab_metrics replay_node' in text

@@ -1,0 +1,75 @@
+"""Ctrl-C in the middle of a trial: e-stop, a readable bag, no process left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from rehab_bringup.process import session_processes
+
+EXE = str(Path(sys.executable).parent / 'rehab-session')
+
+
+def _read_bag(bag: Path) -> dict[str, int]:
+    """Messages per topic, read by streaming (tolerates a file whose summary is missing)."""
+    from mcap.reader import make_reader
+
+    counts: dict[str, int] = {}
+    for path in sorted(bag.glob('*.mcap')):
+        with open(path, 'rb') as fh:
+            reader = make_reader(fh)
+            try:
+                for _schema, channel, _msg in reader.iter_messages():
+                    counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            except Exception:  # noqa: BLE001 - a truncated tail: keep what was read
+                pass
+    return counts
+
+
+@pytest.mark.graph
+def test_ctrl_c_mid_trial_leaves_no_process_and_a_readable_bag(tmp_path: Path,
+                                                               domain: int) -> None:
+    proc = subprocess.Popen([EXE, 'elbow-follow', '--out', str(tmp_path), '--domain-id',
+                             str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    try:
+        folder = None
+        deadline = time.monotonic() + 180.0
+        # Wait until the first trial is well under way (sim time advancing in the bar).
+        while time.monotonic() < deadline:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            if '-> ' in line and folder is None:
+                folder = Path(line.rsplit('-> ', 1)[1].strip())
+            if 'trial 1/2' in line and 'sim ' in line and ' 0.0/' not in line:
+                break
+        assert folder is not None and folder.is_dir()
+        assert session_processes(str(folder)), 'no node processes found while running'
+        os.killpg(proc.pid, signal.SIGINT)   # what a terminal's Ctrl-C does
+        out, err = proc.communicate(timeout=60.0)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert out.strip().splitlines()[-1] == str(folder)
+    deadline = time.monotonic() + 5.0
+    while session_processes(str(folder)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert session_processes(str(folder)) == []
+    metrics = json.loads((folder / 'metrics.json').read_text())
+    assert metrics['aborted'] and metrics['trials'][0]['status'] == 'aborted'
+    verdicts = json.loads((folder / 'verdicts.json').read_text())
+    assert not all(v['passed'] for v in verdicts)
+    counts = _read_bag(folder / 'bag' / metrics['trials'][0]['label'])
+    assert counts.get('/robot_state', 0) > 100, counts
+    assert counts.get('/supervisor/state', 0) >= 1, counts
+    assert 'interrupted' in err
