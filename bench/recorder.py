@@ -5,7 +5,8 @@ private ROS domain, publishes pre-serialized messages of the session's real type
 process at ``--rate`` Hz per topic for ``--duration`` s (paced loop), then asks the recorder
 to stop and compares:
 
-- published vs received vs written (the recorder's own counts, from its ``stop`` answer);
+- published vs received vs written (the recorder's own counts, from its ``stop`` answer),
+  and the samples DDS reported lost before they reached the recorder;
 - the recorder's CPU share of one core while recording (utime + stime from /proc);
 - bytes per message on disk (MCAP files / messages written);
 - beside it, the limit: the same bytes through ``BagWriter`` in one process, no DDS
@@ -149,6 +150,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             'received': sum(c['received'] for c in counts.values()),
             'written': written,
             'dropped': sum(c['dropped'] for c in counts.values()),
+            'lost_in_dds': sum(c['lost'] for c in counts.values()),
             'per_topic': counts,
             'recorder_cpu_share': round(cpu / wall, 4),
             'publisher_cpu_share': round(own / wall, 4),
@@ -172,10 +174,10 @@ def parse_counts(message: str) -> dict[str, dict[str, int]]:
         name, _, rest = part.partition(': ')
         if name == 'total' or not rest:
             continue
-        values = {}
+        values = {'lost': 0}
         for item in rest.split(', '):
-            key, _, num = item.partition(' ')
-            values[key] = int(num)
+            words = item.split()
+            values[words[0]] = int(words[-1])       # 'received 5', 'lost in DDS 3'
         out[name] = values
     return out
 
@@ -236,7 +238,8 @@ def main() -> int:
             results.append({'dds': dds, 'limit': limit})
             print(f'{n} topics x {args.rate:.0f} Hz, {dds["duration_s"]} s: published '
                   f'{dds["published"]}, received {dds["received"]}, written {dds["written"]}, '
-                  f'dropped {dds["dropped"]}; recorder CPU {dds["recorder_cpu_share"]:.1%} of a '
+                  f'dropped {dds["dropped"]}, reported lost by DDS {dds["lost_in_dds"]}; '
+                  f'recorder CPU {dds["recorder_cpu_share"]:.1%} of a '
                   f'core (publisher {dds["publisher_cpu_share"]:.1%}); '
                   f'{dds["bytes_per_message_on_disk"]} B/msg on disk '
                   f'({dds["bytes_per_message_cdr"]} B CDR); publisher depth '

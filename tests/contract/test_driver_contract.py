@@ -114,7 +114,7 @@ def test_no_command_means_safe_damping_and_command_is_applied(
     assert all(e * v <= 1e-12 for e, v in zip(s.effort, s.velocity, strict=True))
     loop.effort = _small(robot)
     s = loop.wait(lambda s: not s.status & WATCHDOG and list(s.effort) == pytest.approx(
-        _small(robot)), 'the commanded effort applied')
+        _small(robot)), 'the commanded effort applied', timeouts.NODE_START)
     loop.effort = None    # the controller dies
     trip = loop.wait(lambda s: s.status & WATCHDOG, 'the watchdog after commands stop')
     assert trip.watchdog_trips >= 1
@@ -124,7 +124,8 @@ def test_limits_and_rejections(graph: Graph, ros: RosClient,
                                driver: tuple[str, dict[str, Any]]) -> None:
     proc, loop, robot = _start(graph, ros, driver)
     loop.effort = [1e6] * robot.n_joints
-    s = loop.wait(lambda s: s.status & LIMIT and not s.status & WATCHDOG, 'STATUS_LIMIT')
+    s = loop.wait(lambda s: s.status & LIMIT and not s.status & WATCHDOG, 'STATUS_LIMIT',
+                  timeouts.NODE_START)
     assert all(abs(e) <= lim + 1e-9 for e, lim in zip(s.effort, robot.effort_limit,
                                                       strict=True))
     loop.effort = _small(robot)
@@ -147,7 +148,7 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
                                     contract.latched_qos())
     proc, loop, robot = _start(graph, ros, driver)
     loop.effort = _small(robot)
-    loop.wait(lambda s: not s.status & WATCHDOG, 'commanded')
+    loop.wait(lambda s: not s.status & WATCHDOG, 'commanded', timeouts.NODE_START)
     sup.publish(SessionState(state=SessionState.STATE_ESTOP))
     loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP')
     later = loop.next_states(20)

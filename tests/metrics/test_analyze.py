@@ -66,6 +66,12 @@ def test_offline_analysis_equals_the_analyzer(tmp_path: Path,
     assert len(cyc) == 3 and cyc[1].startswith('0,elbow,3,')
     assert (tmp_path / 'session' / 'assistance.csv').read_text().splitlines()[1:] == [
         '1.0,2.0']
+    dist = {r.split(',')[0]: r.split(',') for r in
+            (tmp_path / 'session' / 'distributions.csv').read_text().splitlines()[1:]}
+    # two trials lagging 0.1 and 0.2 rad: median 0.15, quartiles 0.125 / 0.175
+    row = dist['position_error_rms.elbow']
+    assert row[1] == '2'
+    assert [float(x) for x in row[4:7]] == pytest.approx([0.15, 0.125, 0.175])
 
 
 def test_missing_and_corrupt_bags_fail_clearly(tmp_path: Path,

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import errno
+import functools
 import os
 import shutil
 from collections.abc import Iterator
@@ -41,7 +41,7 @@ QOS = format_qos_profiles([{
     'avoid_ros_namespace_conventions': False}])
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _typestore(msgtype: str) -> Any:
     from rosbags.typesys import Stores, get_typestore
     from rosbags.typesys.msg import get_types_from_msg

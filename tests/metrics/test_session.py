@@ -157,6 +157,20 @@ def test_malformed_messages_are_rejected_and_counted() -> None:
     assert s['input']['skipped_topics'] == {'/some/other_topic': 1}
 
 
+def test_supervisor_done_closes_the_trial() -> None:
+    events = elbow_events(cycles=1) + [('supervisor/state', 2.5, sup(2.5, 7))]
+    # the stream goes on (inactive targets) so that DONE leaves the reorder buffer
+    for k in range(100):
+        t = 3.0 + k / RATE
+        events += [('target', t, target(t, [0.0], active=False)),
+                   ('robot_state', t, state(t, [0.0]))]
+    an = SessionAnalyzer()
+    records = an.feed_all(sorted(events, key=lambda e: e[1]))
+    trial = _metrics(records, Scope.TRIAL)
+    assert len(trial) == 1 and trial[0].t == pytest.approx(1.99)
+    assert an.summary()['session']['metrics']['trials'] == 1
+
+
 def test_lost_and_repeated_ticks_are_counted() -> None:
     an = SessionAnalyzer()
     for k in list(range(10)) + [9] + list(range(15, 20)):   # tick 9 twice, 10..14 lost

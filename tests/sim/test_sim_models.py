@@ -151,3 +151,29 @@ def test_rehabroby_joint_gravity_and_inertia() -> None:
     # armature = M-bar of seed 002 Table 4.1
     arm = [m.dof_armature[m.joint(j).dofadr[0]] for j in sim.robot.joint_names]
     assert arm == pytest.approx([17, 10, 48, 2, 30, 1])
+
+
+def test_rehabroby_conserves_energy_without_damping() -> None:
+    sim = Simulator('rehabroby')
+    m, d = sim.model, sim.data
+    m.dof_damping[:] = 0.0
+    m.opt.enableflags |= mujoco.mjtEnableBit.mjENBL_ENERGY
+    d.qpos[[m.joint(j).qposadr[0] for j in ('shoulder_flexion', 'elbow', 'wrist')]] = [
+        0.5, -0.8, 0.5]
+    mujoco.mj_forward(m, d)
+    e0 = float(d.energy.sum())
+    for _ in range(500):
+        mujoco.mj_step(m, d)
+    assert float(d.energy.sum()) == pytest.approx(e0, rel=1e-4)
+    assert np.any(np.abs(d.qvel) > 1e-3)   # it moved under gravity
+
+
+def test_finger_accelerates_its_moving_mass_and_friction_holds_small_forces() -> None:
+    sim = Simulator('finger')
+    m, d = sim.model, sim.data
+    d.qpos[:] = [0.05, 0.05]
+    d.qfrc_applied[:] = [1.0, 0.005]   # 0.005 N < Coulomb friction 0.0137 N
+    mujoco.mj_step(m, d)
+    moving = 0.05 + 0.15               # slider mass + armature, kg
+    assert d.qacc[0] == pytest.approx((1.0 - 0.0137) / moving, rel=0.02)
+    assert abs(d.qacc[1]) < 0.2 * 0.005 / moving   # friction takes (nearly) all of it

@@ -27,6 +27,7 @@ BAD = [
     ({'patient': 'no_such_patient'}, 'valid profiles: arm_healthy'),
     ({'mode': 'warp'}, 'valid: lockstep, realtime'),
     ({'robot': 'elbow', 'thigh': 0.4}, "'thigh' does not apply to robot 'elbow'"),
+    ({'robot': 'lowerlimb', 'control_rate': 300.0}, 'integer multiple of physics_dt'),
 ]
 
 
@@ -78,9 +79,11 @@ def test_lockstep_over_dds_is_bit_identical(graph: Graph, ros: RosClient) -> Non
 
 
 def test_clock_in_lockstep(graph: Graph, ros: RosClient) -> None:
+    # seed 004 records at 100 Hz: the lower limb's control_rate may be lowered to it
     graph.start('sim_node', name='sim', params={'robot': 'lowerlimb', 'patient': 'none',
-                                                'wait_for_controller': False})
-    clocks = ros.collect(Clock, contract.CLOCK, 20, qos=contract.clock_qos())
+                                                'wait_for_controller': False,
+                                                'control_rate': 100.0})
+    clocks = ros.collect(Clock, contract.CLOCK, 20, qos=contract.clock_qos())  # best effort
     ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
     assert all(b > a for a, b in zip(ns, ns[1:], strict=False))
-    assert all(v % 2_000_000 == 0 for v in ns)  # 500 Hz lower limb
+    assert all(v % 10_000_000 == 0 for v in ns)  # 100 Hz ticks

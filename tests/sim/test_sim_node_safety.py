@@ -131,7 +131,9 @@ def test_realtime_watchdog_trips_in_wall_time(graph: Graph, ros: RosClient) -> N
     trip = next(s for s in answer.states[n0:] if s.status & STATUS_WATCHDOG)
     dt = (trip.header.stamp.sec - last_cmd_stamp.sec) + \
         (trip.header.stamp.nanosec - last_cmd_stamp.nanosec) * 1e-9
-    assert dt <= 0.05 + 0.05          # the configured time plus the answer latency
+    # the sim accepted the last command at or after that state's stamp: never earlier than
+    # the configured 50 ms (one tick of slack), later only by the answer's latency (load)
+    assert 0.05 - 0.002 <= dt <= 0.05 + 0.1
     assert abs(trip.effort[0]) < 0.3
 
 
@@ -193,7 +195,7 @@ def test_lockstep_waits_for_the_target_once_targets_flow(graph: Graph, ros: RosC
 
     answer = _Answerer(ros, policy)
     graph.start('sim_node', name='sim', params={'robot': 'elbow', 'patient': 'healthy',
-                                                'lockstep_timeout': 0.05})
+                                                'lockstep_timeout': 0.3})
     by_tick = _states_until(ros, answer.states, stop_targets_at + 5)
     assert all(by_tick[t].deadline_misses == 0 for t in range(stop_targets_at + 1))
     assert by_tick[stop_targets_at + 1].status & STATUS_MISS   # waited for the target

@@ -16,9 +16,10 @@ import argparse
 import datetime as dt
 import json
 import math
+import os
 import signal
-import subprocess
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -47,6 +48,7 @@ STARTUP_TIMEOUT = 90.0      # s: every node up, discovered and its services list
 READY_TIMEOUT = 60.0        # s: supervisor READY once the robot state flows
 CALL_TIMEOUT = 15.0         # s: one service answer
 CLOCK_STALL_TIMEOUT = 30.0  # s of wall time without the sim clock advancing
+DEFAULT_JOBS = 2 if (os.cpu_count() or 1) >= 2 else 1
 
 
 # ------------------------------------------------------------------------------------------
@@ -149,7 +151,9 @@ class Runner:
     """Runs the trials of one protocol in one session folder."""
 
     def __init__(self, protocol: Protocol, session_dir: Path, *, domain_id: int,
-                 namespace: str, lockstep: bool, progress: Progress) -> None:
+                 namespace: str, lockstep: bool, progress: Progress,
+                 abort: threading.Event | None = None,
+                 results: list[dict[str, Any]] | None = None) -> None:
         self.protocol = protocol
         self.dir = session_dir
         self.domain_id = domain_id
@@ -159,8 +163,9 @@ class Runner:
         self.session_id = session_dir.name
         self.client: Any = None
         self.group: Any = None
-        self.results: list[dict[str, Any]] = []
+        self.results: list[dict[str, Any]] = results if results is not None else []
         self.pre_start_resets: list[str] = []
+        self.abort = abort or threading.Event()
 
     # -- life cycle -------------------------------------------------------------------------
     def open(self) -> None:
@@ -188,7 +193,24 @@ class Runner:
         for trial in self.protocol.trials:
             self.results.append(self.run_trial(trial))
 
+    def run_queue(self, queue: list[TrialPlan], lock: threading.Lock) -> None:
+        """Worker thread: take trials from the shared queue until it is empty."""
+        try:
+            self.open()
+            while not self.abort.is_set():
+                with lock:
+                    if not queue:
+                        return
+                    trial = queue.pop(0)
+                self.results.append(self.run_trial(trial))
+        except (SessionAborted, KeyboardInterrupt):
+            self.abort.set()
+        finally:
+            self.close()
+
     def _check_alive(self) -> None:
+        if self.abort.is_set():   # another worker's thread was told to stop (Ctrl-C)
+            raise KeyboardInterrupt
         dead = self.group.dead() if self.group is not None else []
         if dead:
             p = dead[0]
@@ -451,26 +473,29 @@ def write_config(path: Path, protocol: Protocol, args: argparse.Namespace, domai
     path.write_text(yaml.safe_dump(_jsonable(doc), sort_keys=False, width=100))
 
 
-def write_report(session_dir: Path) -> str:
-    """report.html through rehab_metrics' report function; a minimal page if it is missing."""
-    try:
-        from rehab_metrics import report as rm_report  # type: ignore[attr-defined]
-    except ImportError:
-        rm_report = None
-    if rm_report is not None:
-        for fn_name in ('write_report', 'write_session_report', 'render_session'):
-            fn = getattr(rm_report, fn_name, None)
-            if callable(fn):
-                fn(session_dir)
-                return 'rehab_metrics.report.' + fn_name
-    exe = Path(sys.executable).parent / 'rehab-report'
-    if exe.is_file():
-        proc = subprocess.run([str(exe), str(session_dir)], capture_output=True, text=True,
-                              timeout=300, check=False)
-        if proc.returncode == 0 and (session_dir / 'report.html').is_file():
-            return 'rehab-report'
-    _fallback_report(session_dir)
-    return 'fallback (rehab_metrics report unavailable)'
+def write_report(session_dir: Path, results: Sequence[Mapping[str, Any]],
+                 verdicts: Sequence[assertions.Verdict], title: str) -> str:
+    """report.html from the live trial summaries through rehab_metrics' report functions
+    (the same page rehab-report builds from the bags), headed by the verdicts table."""
+    import html
+
+    from rehab_metrics.core.report import build_figures, render_html
+
+    summaries = [dict(r['summary']) for r in results if isinstance(r.get('summary'), Mapping)]
+    if not summaries:
+        _fallback_report(session_dir)
+        return 'fallback (no trial finished)'
+    page = render_html(summaries, build_figures(summaries), title)
+    rows = ''.join(
+        f'<tr><td>{html.escape(v.assertion)}</td><td>{html.escape(str(v.expected))}</td>'
+        f'<td>{html.escape(str(v.to_json()["value"]))}</td>'
+        f'<td>{"pass" if v.passed else "<b>FAIL</b>"}</td></tr>' for v in verdicts)
+    table = (f'<h2>Expected outcome</h2><table><tr><th>assertion</th><th>expected</th>'
+             f'<th>value</th><th>verdict</th></tr>{rows}</table>')
+    marker = '</h1>'
+    page = page.replace(marker, marker + table, 1) if marker in page else page + table
+    (session_dir / 'report.html').write_text(page, encoding='utf-8')
+    return 'rehab_metrics.core.report'
 
 
 def _fallback_report(session_dir: Path) -> None:
@@ -504,7 +529,8 @@ def write_outputs(session_dir: Path, protocol: Protocol, results: Sequence[Mappi
     (session_dir / 'verdicts.json').write_text(
         json.dumps([v.to_json() for v in verdicts], indent=2))
     try:
-        how = write_report(session_dir)
+        how = write_report(session_dir, results, verdicts,
+                           f'{protocol.id}: {protocol.title} ({session_dir.name})')
     except Exception as exc:  # noqa: BLE001 - a report problem must not lose the session
         _fallback_report(session_dir)
         how = f'fallback ({exc})'
@@ -555,6 +581,9 @@ def build_parser() -> argparse.ArgumentParser:
                    'graph (default: a free one, file-locked)')
     p.add_argument('--namespace', metavar='NS', default='', help='ROS namespace of the '
                    'station, e.g. /station2 (topics and services are relative)')
+    p.add_argument('--jobs', type=int, metavar='N', default=DEFAULT_JOBS,
+                   help='trials run at once, each graph on its own ROS domain (default '
+                   f'{DEFAULT_JOBS}; with --domain-id D they use D, D+1, ...)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     return p
 
@@ -623,6 +652,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         print('rehab-session: error: --domain-id must be in 0..101', file=sys.stderr)
         return 2
+    if args.jobs < 1:
+        print('rehab-session: error: --jobs must be >= 1', file=sys.stderr)
+        return 2
     if args.subjects is not None and args.subjects < 1:
         print('rehab-session: error: --subjects must be >= 1', file=sys.stderr)
         return 2
@@ -659,20 +691,53 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
     ns = args.namespace.strip()
     if ns and not ns.startswith('/'):
         ns = '/' + ns
-    runner = Runner(protocol, session_dir, domain_id=lease.domain_id, namespace=ns,
-                    lockstep=lockstep, progress=progress)
+    jobs = max(1, min(args.jobs, len(protocol.trials)))
+    leases = [lease]
+    try:
+        for j in range(1, jobs):
+            leases.append(DomainLease(None if args.domain_id is None else args.domain_id + j))
+    except RuntimeError as exc:
+        for extra in leases:
+            extra.release()
+        print(f'rehab-session: {exc}', file=sys.stderr)
+        return 2
+    abort = threading.Event()
+    results: list[dict[str, Any]] = []
+    runners = [Runner(protocol, session_dir, domain_id=ls.domain_id, namespace=ns,
+                      lockstep=lockstep, progress=progress, abort=abort, results=results)
+               for ls in leases]
+    runner = runners[0]
     write_config(session_dir / 'config.yaml', protocol, args, lease.domain_id,
                  runner.graph(protocol.trials[0]))
+    domains = ', '.join(str(ls.domain_id) for ls in leases)
     progress.message(f'rehab-session: {protocol.id}{" (short)" if protocol.short else ""}: '
-                     f'{len(protocol.trials)} trial(s) on ROS domain {lease.domain_id}'
+                     f'{len(protocol.trials)} trial(s) on ROS domain {domains}'
                      f'{" namespace " + ns if ns else ""} -> {session_dir}')
     old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
     t0 = time.monotonic()
     aborted = False
     try:
         try:
-            runner.open()
-            runner.run_all()
+            if jobs == 1:
+                runner.open()
+                runner.run_all()
+            else:
+                queue = list(protocol.trials)
+                lock = threading.Lock()
+                threads = [threading.Thread(target=r.run_queue, args=(queue, lock),
+                                            name=f'trials-{i}', daemon=True)
+                           for i, r in enumerate(runners)]
+                for th in threads:
+                    th.start()
+                try:
+                    while any(th.is_alive() for th in threads):
+                        for th in threads:
+                            th.join(0.2)
+                except KeyboardInterrupt:
+                    abort.set()
+                    for th in threads:
+                        th.join(60.0)
+                aborted = abort.is_set()
         except (SessionAborted, KeyboardInterrupt):
             aborted = True
         finally:
@@ -680,11 +745,14 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
             signal.signal(signal.SIGTERM, signal.SIG_IGN)
             try:
-                runner.close()
+                for r in runners:
+                    r.close()
             finally:
-                lease.release()
+                for ls in leases:
+                    ls.release()
         progress.done()
-        verdicts, how = write_outputs(session_dir, protocol, runner.results,
+        results.sort(key=lambda r: int(r['index']))
+        verdicts, how = write_outputs(session_dir, protocol, results,
                                       time.monotonic() - t0, aborted)
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
@@ -695,7 +763,7 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
         value = v.value if not isinstance(v.value, float) else f'{v.value:.6g}'
         progress.message(f'  {mark}  {v.assertion}: value {value}, expected {v.expected}'
                          f'{"  (" + v.detail + ")" if v.detail and not v.passed else ""}')
-    progress.message(f'rehab-session: {len(runner.results)} trial(s) in {wall:.1f} s, '
+    progress.message(f'rehab-session: {len(results)} trial(s) in {wall:.1f} s, '
                      f'{sum(v.passed for v in verdicts)}/{len(verdicts)} verdicts pass; '
                      f'report: {how}')
     print(session_dir, flush=True)

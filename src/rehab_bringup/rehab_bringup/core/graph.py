@@ -28,6 +28,10 @@ NODE_ROLES: dict[str, tuple[str, str, str]] = {
     'metrics': ('rehab_metrics', 'metrics_node', 'metrics'),
 }
 
+#: Wall-time wait (s) of the simulator for each lock-step answer (controller: half of it
+#: for the target): generous, so a loaded machine slows a session down instead of changing it.
+LOCKSTEP_WAIT = 2.0
+
 #: Topics a session records (relative names, so they follow the station namespace).
 RECORDED_TOPICS = ('robot_state', 'target', 'effort_command', 'supervisor/state',
                    'controller/status', 'metrics', 'notes', 'note_result', 'disturbance',
@@ -102,15 +106,23 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                            'patient': cfg['patient']['profile'],
                            'patient_seed': int(trial.patient_seed),
                            'mode': 'lockstep' if lockstep else 'realtime'}
+    if lockstep:
+        # Lock-step must stay deterministic on a loaded machine: wait long (wall time) for
+        # each answer rather than stepping on with a held command or target.
+        sim['lockstep_timeout'] = LOCKSTEP_WAIT
     flatten_params('', cfg.get('sim') or {}, sim)
     traj: dict[str, Any] = {**base, 'robot': robot, 'kind': cfg['trajectory']['kind'],
                             'trial': int(trial.index)}
     flatten_params('', cfg['trajectory'].get('params') or {}, traj)
     ctrl: dict[str, Any] = {**base, 'robot': robot, 'controller': cfg['controller']['name']}
+    if lockstep:
+        ctrl['target_timeout'] = LOCKSTEP_WAIT / 2.0
     flatten_params('gains', cfg['controller'].get('gains') or {}, ctrl)
     flatten_params('modes', cfg['controller'].get('modes') or {}, ctrl)
     flatten_params('', cfg['controller'].get('params') or {}, ctrl)
     sup: dict[str, Any] = {**base, 'robot': robot, 'mode': int(MODE_NAMES[str(cfg['mode'])])}
+    if lockstep:
+        sup['lockstep_stale_timeout'] = 2.5 * LOCKSTEP_WAIT
     if robot_config is not None:
         sup['position_margin'] = float(robot_config.limits_margin)
     flatten_params('', cfg.get('supervisor') or {}, sup)

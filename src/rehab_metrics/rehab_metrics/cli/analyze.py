@@ -13,7 +13,8 @@ DIR (default: the session folder, i.e. the parent of ``bag/``, else the bag's pa
 * ``session.csv`` (name, value, unit), ``trials.csv`` (one row per trial: P, ROM, S, W,
   position errors in rad and deg, assistances, game numbers), ``cycles.csv`` (seed 004
   statistics per trial and joint), ``notes.csv`` (one row per judged note),
-  ``assistance.csv`` (episodes).
+  ``assistance.csv`` (episodes), ``distributions.csv`` (median, quartiles, whiskers of
+  every trial metric over the trials: the seed 000 box-plot numbers).
 
 Exit codes: 0 all read; 1 the bag is damaged (truncated, unreadable records or messages)
 but what was readable is analysed and written, the JSON says what was lost; 2 nothing could
@@ -146,19 +147,45 @@ def analyze_bag(path: Path, config: AnalyzerConfig | None = None,
         wanted.append(topic)
     for topic, why in skipped.items():
         out.write(f'notice: {path}: skipping topic {topic} ({why})\n')
+    # A topic the analysis does not use may lack a type definition: a notice, not damage.
+    kept_errors = []
+    for err in reader.report.errors:
+        if 'no usable ros2msg definition' in err and not any(
+                f'topic {t}:' in err for t in wanted):
+            out.write(f'notice: {err}\n')
+        else:
+            kept_errors.append(err)
+    reader.report.errors[:] = kept_errors
     analyzer = SessionAnalyzer(config, judge)
-    total = sum(reader.message_counts.get(t, 0) for t in wanted) if reader.message_counts \
-        else reader.message_count
-    bar = ProgressBar(total, f'analysing {path.name}', out,
-                      enabled=progress and total > 20000)
+    # Raw records of every topic drive the bar (its total is the bag's message count); only
+    # the wanted ones are deserialized.
+    wanted_set = set(wanted)
+    bar = ProgressBar(reader.message_count, f'analysing {path.name}', out,
+                      enabled=progress and reader.message_count > 20000)
+    undecodable: dict[str, int] = {}
     try:
-        for m in reader.messages(wanted):
-            analyzer.feed(m.topic, m.log_time_ns * 1e-9, m.msg)
+        for raw in reader.raw_messages():
             bar.update()
+            if raw.topic not in wanted_set:
+                continue
+            try:
+                msg = reader.deserialize(raw.data, raw.msgtype)
+            except Exception as exc:  # noqa: BLE001 - one bad message must not stop a read
+                undecodable[raw.topic] = undecodable.get(raw.topic, 0) + 1
+                if undecodable[raw.topic] == 1:
+                    reader.report.errors.append(
+                        f'{path}: {raw.topic} at {raw.log_time_ns} ns: cannot deserialize: '
+                        f'{exc}')
+                continue
+            analyzer.feed(raw.topic, raw.log_time_ns * 1e-9, msg)
     except Exception as exc:  # noqa: BLE001 - keep what was analysed, say what stopped it
         reader.report.errors.append(f'{path}: reading stopped: {exc}')
     finally:
         bar.close()
+    for topic, n in undecodable.items():
+        if n > 1:
+            reader.report.errors.append(f'{path}: {topic}: {n} messages could not be '
+                                        'deserialized in all')
     analyzer.finish()
     summary = analyzer.summary()
     rep = reader.report
@@ -236,6 +263,11 @@ def write_outputs(summary: dict[str, Any], out: Path) -> list[Path]:
     files.append(out / 'notes.csv')
     _write_csv(out / 'assistance.csv', ['start_s', 'end_s'], summary['assistance_episodes'])
     files.append(out / 'assistance.csv')
+    keys = ['n', 'mean', 'sd', 'median', 'q1', 'q3', 'whisker_low', 'whisker_high', 'min',
+            'max']
+    _write_csv(out / 'distributions.csv', ['metric', *keys],
+               [[k, *(d[x] for x in keys)] for k, d in summary['distributions'].items()])
+    files.append(out / 'distributions.csv')
     return files
 
 

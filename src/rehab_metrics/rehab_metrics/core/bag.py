@@ -7,12 +7,13 @@ Layout of a bag directory ``<dir>/``::
     <dir>_1.mcap         after a split, and so on
 
 Crash policy of :class:`BagWriter`: messages collect in the open chunk, which is closed,
-compressed, written and fsync'ed when it holds ``chunk_size`` bytes or when its first
-message is ``chunk_max_duration_s`` old (checked on every write and on :meth:`BagWriter.tick`,
-which a recorder calls from a timer). After each closed chunk ``metadata.yaml`` is rewritten
-(atomically) with the counts on disk. A process killed at any moment therefore loses only the
-open chunk (at most ``chunk_max_duration_s`` of data plus the timer period), and leaves a
-metadata.yaml that is valid for everything before it. A full disk (or any other write error)
+compressed, written and fsync'ed before it would exceed ``chunk_size`` bytes or span
+``chunk_max_duration_s`` of log time (checked on every write and on :meth:`BagWriter.tick`,
+which a recorder calls from a timer). After a closed chunk ``metadata.yaml`` is rewritten
+atomically with the counts on disk, at most every ``metadata_interval_s`` (and always at
+split and close). A process killed at any moment therefore loses only the open chunk (at
+most ``chunk_max_duration_s`` of data plus the timer period), and leaves a metadata.yaml that
+is valid for everything it counts. A full disk (or any other write error)
 stops writing; what was on disk before stays readable and :attr:`BagWriter.error` says why.
 
 :class:`BagReader` reads complete files through their MCAP index and falls back to a linear
@@ -39,6 +40,7 @@ from typing import Any, NamedTuple
 
 import yaml
 from mcap.data_stream import ReadDataStream
+from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 from mcap.writer import CompressionType
@@ -833,8 +835,6 @@ class BagReader:
         return self._recover(path, size)
 
     def _try_index(self, path: Path, size: int) -> _McapFile | None:
-        from mcap.reader import SeekingReader
-
         try:
             with open(path, 'rb') as fh:
                 reader = SeekingReader(fh, validate_crcs=True)
@@ -948,8 +948,6 @@ class BagReader:
     def _iter_file(self, f: _McapFile, topics: set[str] | None,
                    start_ns: int | None) -> Iterator[RawMessage]:
         if f.indexed:
-            from mcap.reader import SeekingReader
-
             try:
                 with open(f.path, 'rb') as fh:
                     reader = SeekingReader(fh, validate_crcs=True)

@@ -17,8 +17,8 @@ for ordering: live it is the node clock, offline the recorder's wall clock).
 Pairing. A robot_state sample at stamp t is paired with the latest target (and controller
 status) stamped at or before t; in lock-step the trajectory answers the state of tick k with
 a target of the same stamp, so the pairing is exact. Only samples whose target is ``active``
-count. ``Target.trial`` changes open a new trial; ``Target.segment`` changes (or the known
-``cycle_period``) delimit movement cycles.
+count. ``Target.trial`` changes open a new trial, the supervisor's DONE closes it;
+``Target.segment`` changes (or the known ``cycle_period``) delimit movement cycles.
 """
 
 from __future__ import annotations
@@ -62,6 +62,7 @@ __all__ = [
 FORMAT = 'rehab-metrics/1'
 RAD2DEG = 180.0 / math.pi
 STATE_ASSISTING = 4   # rehab_interfaces/SessionState.STATE_ASSISTING
+STATE_DONE = 7        # rehab_interfaces/SessionState.STATE_DONE
 SPACE_JOINT = 0       # rehab_interfaces/Target.SPACE_JOINT
 LINEAR_ROBOTS = ('finger', 'parallel4')
 
@@ -488,6 +489,8 @@ class SessionAnalyzer:
         if isinstance(ev, _SupEv):
             self._sup = ev
             self.assistance.update(ev.t, ev.state == STATE_ASSISTING)
+            if ev.state == STATE_DONE and self._trial is not None:
+                return self._close_trial()   # the exercise ended: the trial is complete
             return []
         if isinstance(ev, _TargetEv):
             self._target = ev

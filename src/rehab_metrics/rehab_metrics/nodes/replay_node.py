@@ -13,7 +13,8 @@ Services: ``pause`` (std_srvs/SetBool: true pauses, false resumes), ``seek``
 (rehab_interfaces/Seek: jump to ``time`` s from the start of the bag). At the end: exit
 (``at_end:=exit``, exit code 0), stay idle (``idle``), or start over (``loop:=true``).
 Parameters: ``bag``, ``rate``, ``loop``, ``topics`` (patterns; default all), ``start_offset``
-(s), ``start_paused``, ``publish_clock``, ``clock_rate``, ``at_end``.
+(s), ``start_paused``, ``wait_for_subscribers`` (s), ``publish_clock``, ``clock_rate``,
+``at_end``.
 """
 
 from __future__ import annotations
@@ -67,6 +68,9 @@ class ReplayConfig:
     publish_clock: bool = field(default=True, metadata={'description': 'publish /clock'})
     clock_rate: float = field(default=100.0, metadata={
         'description': 'rate of /clock while playing', 'unit': 'Hz', 'range': (1.0, 10000.0)})
+    wait_for_subscribers: float = field(default=0.0, metadata={
+        'description': 'before playing, wait up to this long until every replayed topic has '
+                       'a matched subscriber', 'unit': 's', 'range': (0.0, 3600.0)})
     at_end: str = field(default='exit', metadata={
         'description': 'at the end of the bag (without loop): exit or idle'})
 
@@ -217,6 +221,26 @@ class ReplayNode(Node):
                 if wait > 0.0:
                     self._cond.wait(wait)
 
+    def _wait_for_subscribers(self) -> None:
+        """Volatile samples published before a subscriber has matched are lost to it:
+        wait (bounded) until every replayed topic's publisher has matched one."""
+        limit = self.config.wait_for_subscribers
+        if limit <= 0.0:
+            return
+        deadline = time.monotonic() + limit
+        while True:
+            missing = [t for t, p in self._pubs.items() if p.get_subscription_count() == 0]
+            if not missing:
+                return
+            with self._cond:
+                if self._stopping:
+                    return
+                if time.monotonic() >= deadline:
+                    self.get_logger().warning(
+                        f'no subscriber after {limit} s on {", ".join(missing)}; playing')
+                    return
+                self._cond.wait(0.05)
+
     def _play_from(self, start: int, topics: list[str]) -> str:
         """Publish from bag time ``start`` to the end; returns 'end', 'seek' or 'stop'."""
         now = time.monotonic_ns()
@@ -243,6 +267,7 @@ class ReplayNode(Node):
         start = first
         topics = sorted(self._pubs)
         try:
+            self._wait_for_subscribers()
             while True:
                 with self._cond:
                     if self._seek_ns is not None:

@@ -27,6 +27,7 @@ between ticks, so callbacks and physics share one thread and never race.
 
 from __future__ import annotations
 
+import dataclasses
 import signal
 import sys
 import time
@@ -74,6 +75,9 @@ class SimNodeConfig:
         'description': 'population seed of the virtual patient', 'range': (0, 2 ** 31 - 1)})
     patient_overrides: str = field(default='', metadata={
         'description': 'YAML mapping of profile fields to override'})
+    control_rate: float = field(default=0.0, metadata={
+        'description': 'control / publishing rate (0: the robot default); 1 / rate must be a '
+                       'whole number of physics steps', 'unit': 'Hz', 'range': (0.0, 10000.0)})
     mode: str = field(default='lockstep', metadata={
         'description': 'time model: lockstep (publishes /clock) or realtime'})
     watchdog_timeout: float = field(default=contract.WATCHDOG_TIMEOUT_S, metadata={
@@ -168,6 +172,11 @@ class SimNode(Node):
             self.robot = get_robot(cfg.robot)
         except UnknownRobotError as exc:
             raise StartupError(str(exc)) from None
+        if cfg.control_rate > 0.0:
+            try:
+                self.robot = dataclasses.replace(self.robot, control_rate=cfg.control_rate)
+            except ValueError as exc:
+                raise StartupError(f'parameter control_rate: {exc}') from None
         lengths = {}
         for name in LENGTH_PARAMS:
             value = getattr(cfg, name)

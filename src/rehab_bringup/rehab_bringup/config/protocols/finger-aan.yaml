@@ -63,6 +63,6 @@ short:
     - name: exp4-direction
       vars: {exp: 4, model: direction}
       set: {sim.disturbance: [{type: viscous, joint: index, coefficient: 1.0,
-                                direction: flexion, end: 10.0}]}
-  trials.duration: 20.0
-  trajectory.params.count: 30
+                                direction: flexion, end: 8.0}]}
+  trials.duration: 15.0
+  trajectory.params.count: 23

@@ -33,4 +33,4 @@ short:
   trials.conditions:
     - {name: target-50, vars: {alpha: 1}, set: {controller.gains.alpha: 1.0}}
     - {name: target-99, vars: {alpha: 99}, set: {controller.gains.alpha: 99.0}}
-  trials.duration: 60.0
+  trials.duration: 45.0

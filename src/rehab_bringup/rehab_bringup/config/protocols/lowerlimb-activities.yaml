@@ -22,6 +22,10 @@ patient:
   profile: moderate         # a weak leg that needs assistance
   subjects: 1
   seed: 600
+sim:
+  # Where the leg rests with zero torque (the graph idles transparent before the start);
+  # the first way-point is then reached through the controller.
+  initial_position: [0.0, 1.607, 0.785]
 metrics: {torque_source: assistance}
 trials:
   duration: 75.6
@@ -70,8 +74,8 @@ expect:
   - check: assistance_rms.hip[activity=marching, level=1] < assistance_rms.hip[activity=marching, level=3]
     why: the high-assistance controller supplies more torque
 short:
-  trajectory.params.cycles: 2.0
-  trials.duration: 18.9
+  trajectory.params.cycles: 1.0
+  trials.duration: 9.45
   trials.conditions:
     - {name: marching-low, vars: {activity: marching, level: 1},
        set: {controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
@@ -79,8 +83,8 @@ short:
     - {name: marching-high, vars: {activity: marching, level: 3},
        set: {controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: ankle-low, vars: {activity: ankle, level: 1},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 12.3,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 6.13,
              controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: ankle-high, vars: {activity: ankle, level: 3},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 12.3,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 6.13,
              controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}

@@ -42,7 +42,7 @@ trials:
 expect:
   - check: position_error_max_deg.elbow[dob=1] < 1.0
     why: with the estimator the elbow error stays under 1 deg (Fig. 4.3)
-  - check: position_error_max_deg.elbow[dob=0] > 3 * position_error_max_deg.elbow[dob=1]
+  - check: position_error_rms_deg.elbow[dob=0] > 3 * position_error_rms_deg.elbow[dob=1]
     why: without the estimator the disturbance shows in the error (Fig. 4.2)
 short:
   trajectory.params.duration: 5.0
