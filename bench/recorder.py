@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -138,9 +139,15 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             ros.spin_until(received_all, 10.0, 'all messages received')
         except TimeoutError:
             pass                    # lost messages: the counts below say how many
-        answer = ros.call(Trigger, '/bench/stop', timeout=60.0)
-        proc.stop()
-        counts = parse_counts(answer.message)
+        try:
+            answer_text = ros.call(Trigger, '/bench/stop', timeout=120.0).message
+        except TimeoutError:
+            answer_text = ''        # starved of CPU: SIGINT closes the bag and logs the counts
+        proc.stop(timeout=120.0)
+        if not answer_text:
+            closed = [line for line in proc.log().splitlines() if ' closed: ' in line]
+            answer_text = closed[-1] if closed else ''
+        counts = parse_counts(answer_text)
         files = sorted(out.glob('*.mcap'))
         size = sum(f.stat().st_size for f in files)
         written = sum(c['written'] for c in counts.values())
@@ -156,7 +163,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             'publisher_cpu_share': round(own / wall, 4),
             'bytes_per_message_on_disk': round(size / written, 1) if written else None,
             'bytes_per_message_cdr': round(bytes_sent / (count * n_topics), 1),
-            'stop_answer_ok': bool(answer.success),
+            'counts_from': 'stop service' if answer_text.startswith('closed') else 'close log',
             'publisher_depth': depth,
             'load_average_1min': os.getloadavg()[0],
         }
@@ -167,10 +174,12 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
 
 
 def parse_counts(message: str) -> dict[str, dict[str, int]]:
-    """'closed X: /t: received 1, written 1, dropped 0; ...' -> per-topic counts."""
+    """'...closed <bag>: /t: received 1, written 1, dropped 0; ...' -> per-topic counts."""
     out: dict[str, dict[str, int]] = {}
-    body = message.split(': ', 1)[1] if ': ' in message else message
-    for part in body.split('; '):
+    match = re.search(r'closed(?: [^:]*)?: (.*)', message)
+    if not match:
+        raise RuntimeError(f'no counts in the recorder answer / log: {message!r}')
+    for part in match.group(1).split('; '):
         name, _, rest = part.partition(': ')
         if name == 'total' or not rest:
             continue

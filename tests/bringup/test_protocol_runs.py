@@ -47,10 +47,24 @@ def test_full_protocol_runs_and_holds(protocol: str, tmp_path: Path, domain: int
     _check(run, protocol)
 
 
+def _bag_topics(folder: Path) -> list:  # noqa: ANN001
+    import yaml
+
+    meta = yaml.safe_load(next((folder / 'bag').glob('*/metadata.yaml')).read_text())
+    info = meta['rosbag2_bagfile_information']['topics_with_message_count']
+
+    class T:
+        def __init__(self, name: str) -> None:
+            self.name = name
+    return [T(t['topic_metadata']['name']) for t in info]
+
+
 @pytest.mark.graph
 def test_default_elbow_follow_with_a_moderate_patient_under_two_minutes(
         tmp_path: Path, domain: int) -> None:
-    run = run_session(['elbow-follow', '--short', '--patient', 'moderate', '--quiet'],
-                      tmp_path, domain, 300.0)
+    # Also a station namespace: every topic and service of the graph under /station2.
+    run = run_session(['elbow-follow', '--short', '--patient', 'moderate', '--quiet',
+                       '--namespace', '/station2'], tmp_path, domain, 300.0)
     _check(run, 'elbow-follow')
     assert run.wall < 120.0, run.explain()
+    assert '/station2/robot_state' in {t.name for t in _bag_topics(run.folder)}

@@ -27,7 +27,9 @@ def assistances(graph: Graph, ros: RosClient, patient: str) -> SessionState:
                 params={'robot': ROBOT, 'kind': 'sinusoid', 'amplitude': [1.5],
                         'completion_time': 8.0})
     graph.start('controller_node', name='controller',
-                params={'robot': ROBOT, 'controller': 'free_regressor', 'use_sim_time': True})
+                params={'robot': ROBOT, 'controller': 'free_regressor', 'use_sim_time': True,
+                        # stiff position control while assisting: full effort at 3 deg
+                        'modes.assist_error': [0.05]})
     states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
     ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
                    timeouts.NODE_START, 'READY')

@@ -78,7 +78,7 @@ def running_graph(graph: Graph, ros: RosClient, sim_params: dict[str, Any] | Non
     procs = {
         'sim': graph.start('sim_node', name='sim', params={
             'robot': 'elbow', 'patient': 'relaxed', 'mode': 'realtime',
-            'initial_position': [0.3], **(sim_params or {})}),
+            'initial_position': [0.0], **(sim_params or {})}),
         'supervisor': graph.start('supervisor_node', name='supervisor',
                                   params={'robot': 'elbow', 'stale_timeout': 0.5}),
         'trajectory': graph.start('trajectory_node', name='trajectory',

@@ -72,5 +72,5 @@ def test_notes_are_judged_live_and_adapt_the_controller(graph: Graph, ros: RosCl
     def gains(st: ControllerStatus) -> list[float]:
         return [v for n, v in zip(st.parameter_name, st.parameter_value, strict=True)
                 if n.startswith('kp')]
-    ros.spin_until(lambda: bool(status) and gains(status[-1]) != gains(status[0]),
-                   timeouts.MESSAGE, 'the controller gains to adapt')
+    ros.spin_until(lambda: len({tuple(gains(st)) for st in status}) > 1,
+                   timeouts.SESSION, 'the controller gains to adapt')

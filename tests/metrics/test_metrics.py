@@ -86,6 +86,18 @@ def test_tracking_accumulator_equals_the_batch_functions() -> None:
         assert acc.error_max()[j] == pytest.approx(pe.max_abs)
 
 
+def test_work_over_two_paths_skips_the_jump_between_them() -> None:
+    acc = TrackingAccumulator(1)
+    one = np.ones(1)
+    for x in (0.0, 0.5, 1.0):
+        acc.update(one * x, one * x, one * 2.0)
+    acc.break_path()
+    for x in (5.0, 5.5):
+        acc.update(one * x, one * x, one * 2.0)
+    # 2 N x 1 rad + 2 N x 0.5 rad; the jump 1.0 -> 5.0 rad between the paths does not count
+    assert acc.work()[0] == pytest.approx(3.0)
+
+
 def test_success_rate_over_the_25_preceding_notes() -> None:
     # 30 notes: the first 10 missed, then 20 hit. After note 30 the window holds notes
     # 6..30: 5 misses and 20 hits -> 0.8.

@@ -74,7 +74,8 @@ class GraphClient:
                        signal_handler_options=SignalHandlerOptions.NO)
         except TypeError:  # older rclpy without signal_handler_options
             rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = rclpy.create_node('rehab_session', namespace=self.namespace or '/',
+        self.node = rclpy.create_node(f'rehab_session_{domain_id}',
+                                      namespace=self.namespace or '/',
                                       context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -123,6 +124,12 @@ class GraphClient:
                 w.task_samples += 1
 
         def on_sup(msg: Any) -> None:
+            stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+            if stamp > 0.0 and not self._watch_state:
+                # The supervisor stamps its state with the robot clock (10 Hz): enough for
+                # progress and stall detection without taking the 1 kHz /clock here.
+                w.sim_time = stamp
+                w.last_clock_wall = time.monotonic()
             w.supervisor_state = int(msg.state)
             w.supervisor_reason = str(msg.reason)
             w.assistance_count = int(msg.assistance_count)
@@ -139,12 +146,13 @@ class GraphClient:
         self._subs = [
             self.node.create_subscription(ControllerStatus, contract.CONTROLLER_STATUS,
                                           on_status, contract.status_qos()),
-            self.node.create_subscription(Clock, contract.CLOCK, on_clock, contract.clock_qos()),
             self.node.create_subscription(SessionState, contract.SUPERVISOR_STATE, on_sup,
                                           contract.latched_qos()),
         ]
         if self._watch_state:
             self._subs += [
+                self.node.create_subscription(Clock, contract.CLOCK, on_clock,
+                                              contract.clock_qos()),
                 self.node.create_subscription(RobotState, contract.ROBOT_STATE, on_state,
                                               contract.control_qos(depth=100)),
                 self.node.create_subscription(Target, contract.TARGET, on_target,

@@ -407,12 +407,15 @@ class Runner:
             self.progress.update(trial.index, total, f'{trial.condition} {trial.subject}',
                                  frac, elapsed, duration, now - t0)
             state = w.supervisor_state
-            if state in (STATE_ESTOP, STATE_FAULT) and STATE_RUNNING in w.states_seen:
-                raise SessionError(f'supervisor went to {STATE_NAMES[state]}: '
-                                   f'{w.supervisor_reason}')
-            if state == STATE_DONE and STATE_RUNNING in w.states_seen:
+            seen = w.states_seen
+            if STATE_RUNNING in seen and STATE_DONE in seen[seen.index(STATE_RUNNING):]:
+                # DONE first: what follows the exercise (e.g. an e-stop while the robot
+                # settles) does not belong to the trial.
                 w.end_reason = 'supervisor DONE'
                 return
+            if state in (STATE_ESTOP, STATE_FAULT) and STATE_RUNNING in seen:
+                raise SessionError(f'supervisor went to {STATE_NAMES[state]}: '
+                                   f'{w.supervisor_reason}')
             if w.target_active_seen and not w.target_active and w.progress >= 0.999:
                 w.end_reason = 'target inactive, progress 1'
                 return
@@ -583,7 +586,7 @@ def build_parser() -> argparse.ArgumentParser:
                    'station, e.g. /station2 (topics and services are relative)')
     p.add_argument('--jobs', type=int, metavar='N', default=DEFAULT_JOBS,
                    help='trials run at once, each graph on its own ROS domain (default '
-                   f'{DEFAULT_JOBS}; with --domain-id D they use D, D+1, ...)')
+                   f'{DEFAULT_JOBS}; --domain-id sets the first, the others are free ids)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     return p
 
@@ -694,8 +697,8 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
     jobs = max(1, min(args.jobs, len(protocol.trials)))
     leases = [lease]
     try:
-        for j in range(1, jobs):
-            leases.append(DomainLease(None if args.domain_id is None else args.domain_id + j))
+        for _ in range(1, jobs):
+            leases.append(DomainLease(None))   # further workers: free, file-locked ids
     except RuntimeError as exc:
         for extra in leases:
             extra.release()

@@ -502,7 +502,7 @@ def _normalise(src: Source, data: dict[str, Any], robots: Mapping[str, RobotConf
     tr['duration'] = _number(src, 'trials.duration', tr.get('duration'), 0.01, 1e5)
     tr['repetitions'] = int(_number(src, 'trials.repetitions', tr.get('repetitions', 1), 1,
                                     1000, integer=True))
-    tr['timeout_factor'] = _number(src, 'trials.timeout_factor', tr.get('timeout_factor', 6.0),
+    tr['timeout_factor'] = _number(src, 'trials.timeout_factor', tr.get('timeout_factor', 20.0),
                                    1.0, 1000.0)
     tr['settle'] = _number(src, 'trials.settle', tr.get('settle', 0.5), 0.0, 60.0)
     tr.setdefault('conditions', [{'name': 'default'}])

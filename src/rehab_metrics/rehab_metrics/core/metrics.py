@@ -212,6 +212,13 @@ class TrackingAccumulator:
             self._sums.fold(self._rows)
             self._rows = []
 
+    def break_path(self) -> None:
+        """Start a new path: the next sample adds no work increment (e.g. a new trial)."""
+        if self._rows:
+            self._sums.fold(self._rows)
+            self._rows = []
+        self._sums.prev = None
+
     def clone(self) -> TrackingAccumulator:
         """An independent copy (the pending sample arrays are shared: never mutated)."""
         out = TrackingAccumulator(self.n)

@@ -635,6 +635,10 @@ class SessionAnalyzer:
         s['interaction'].append(ev.interaction.tolist())
 
     def _open_trial(self, index: int, t0: float) -> None:
+        # Session work is the sum of the trials' work: no increment across the pause.
+        self._session_prev0 = None
+        if self._session is not None:
+            self._session.break_path()
         self._trial = _Trial(index, t0, self.names, self.channels, NoteJudge(self.judge_config))
         pending, self._pending_notes = self._pending_notes, []
         for ev in pending:

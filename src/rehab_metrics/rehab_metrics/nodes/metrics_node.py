@@ -18,6 +18,7 @@ Parameters: the fields of :class:`AnalyzerConfig` and of :class:`JudgeConfig` (p
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from typing import Any
 
 from rclpy.node import Node
@@ -81,14 +82,18 @@ class MetricsNode(Node):
             (ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos(DEPTH)),
         ]
         for msg_type, topic, qos in subs:
-            self.create_subscription(msg_type, topic,
-                                     lambda m, t=topic: self._on_message(t, m), qos)
+            self.create_subscription(msg_type, topic, self._callback(topic), qos)
         self.create_service(Summary, 'summary', self._on_summary)
         self.create_timer(period, self._on_timer)
         self.get_logger().info('metrics node ready')
 
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _callback(self, topic: str) -> Callable[[Any], None]:
+        def on_message(msg: Any) -> None:
+            self._on_message(topic, msg)
+        return on_message
 
     def _on_message(self, topic: str, msg: Any) -> None:
         rejected = sum(self.analyzer.rejected.values())

@@ -866,6 +866,7 @@ class Simulator:
                                               tgt.velocity, tgt.acceleration, f_robot)
                 except ValueError as exc:
                     self._set_fault(f'virtual patient: {exc}')
+                    mode = 'off'   # torque off for the rest of the tick too
                     tau_h = np.zeros(len(plant.dof_names))
                     tau = np.zeros(self.n)
                     f_robot = plant.effort_to_dof(tau)

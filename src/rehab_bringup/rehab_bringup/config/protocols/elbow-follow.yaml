@@ -16,6 +16,9 @@ patient:
   profile: healthy        # the follower; `--patient moderate` replaces it (make demo)
   subjects: 1
   seed: 0
+# Seed 000 has no assist-as-needed switching: a 1 rad epsilon keeps the supervisor's safety
+# checks but not its seed 002 deviation check (the impedance controller does the assisting).
+supervisor: {epsilon: 1.0}
 trials:
   duration: 20.0
   repetitions: 1

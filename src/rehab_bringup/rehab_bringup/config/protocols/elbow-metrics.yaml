@@ -16,6 +16,9 @@ patient:
   profile: healthy        # ten healthy subjects
   subjects: 10
   seed: 100
+# Seed 000 has no assist-as-needed switching: a 1 rad epsilon keeps the supervisor's safety
+# checks but not its seed 002 deviation check (the impedance controller does the assisting).
+supervisor: {epsilon: 1.0}
 trials:
   duration: 14.0
   repetitions: 5
