@@ -34,12 +34,15 @@ DIAGNOSTICS = '/diagnostics'
 LIVELINESS_LEASE_S = 0.2
 
 
-def control_qos(depth: int = 10) -> QoSProfile:
+def control_qos(depth: int = 1000) -> QoSProfile:
     """QoS of the per-tick control topics (robot_state, target, effort_command).
 
     Reliable so that lock-step never loses a tick on loopback; volatile so that a late
     joiner never acts on an old command; automatic liveliness with a short lease so that a
     crashed driver or controller is detected well inside the 250 ms the supervisor allows.
+    The history is deep (1000 samples, 1 s at 1 kHz) because a reliable KEEP_LAST writer
+    overwrites samples a slow reader has not acknowledged yet: with depth 10, a recorder or
+    metrics node delayed by a loaded machine silently lost ticks.
     """
     return QoSProfile(
         history=HistoryPolicy.KEEP_LAST,

@@ -34,6 +34,7 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -163,9 +164,14 @@ def declare_config(node: Node, cls: type[C], prefix: str = '',
         param_value = _to_param_value(default)
         if isinstance(param_value, list) and not param_value:
             ptype = _empty_array_type(tp)
+            # An empty list carries no type: declare the typed parameter; it stays
+            # uninitialised unless the user set it with -p.
             node.declare_parameter(prefix + f.name, ptype, descriptor)
-            param = node.get_parameter(prefix + f.name)
-            values[f.name] = param.value if param.value is not None else ()
+            try:
+                value = node.get_parameter(prefix + f.name).value
+            except ParameterUninitializedException:
+                value = None
+            values[f.name] = tuple(value) if value is not None else ()
             continue
         try:
             param = node.declare_parameter(prefix + f.name, param_value, descriptor)
