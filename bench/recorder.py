@@ -5,8 +5,8 @@ private ROS domain, publishes pre-serialized messages of the session's real type
 process at ``--rate`` Hz per topic for ``--duration`` s (paced loop), then asks the recorder
 to stop and compares:
 
-- published vs received vs written (the recorder's own counts, from its ``stop`` answer),
-  and the samples DDS reported lost before they reached the recorder;
+- published vs received vs written (the recorder's own counts, from its ``stop`` answer or,
+  when it is too starved to answer, from its close log after SIGINT);
 - the recorder's CPU share of one core while recording (utime + stime from /proc);
 - bytes per message on disk (MCAP files / messages written);
 - beside it, the limit: the same bytes through ``BagWriter`` in one process, no DDS
@@ -143,7 +143,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             answer_text = ros.call(Trigger, '/bench/stop', timeout=120.0).message
         except TimeoutError:
             answer_text = ''        # starved of CPU: SIGINT closes the bag and logs the counts
-        proc.stop(timeout=120.0)
+        proc.stop(timeout=300.0)
         if not answer_text:
             closed = [line for line in proc.log().splitlines() if ' closed: ' in line]
             answer_text = closed[-1] if closed else ''
@@ -157,7 +157,6 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
             'received': sum(c['received'] for c in counts.values()),
             'written': written,
             'dropped': sum(c['dropped'] for c in counts.values()),
-            'lost_in_dds': sum(c['lost'] for c in counts.values()),
             'per_topic': counts,
             'recorder_cpu_share': round(cpu / wall, 4),
             'publisher_cpu_share': round(own / wall, 4),
@@ -183,10 +182,10 @@ def parse_counts(message: str) -> dict[str, dict[str, int]]:
         name, _, rest = part.partition(': ')
         if name == 'total' or not rest:
             continue
-        values = {'lost': 0}
+        values = {}
         for item in rest.split(', '):
             words = item.split()
-            values[words[0]] = int(words[-1])       # 'received 5', 'lost in DDS 3'
+            values[words[0]] = int(words[-1])       # 'received 5'
         out[name] = values
     return out
 
@@ -247,8 +246,7 @@ def main() -> int:
             results.append({'dds': dds, 'limit': limit})
             print(f'{n} topics x {args.rate:.0f} Hz, {dds["duration_s"]} s: published '
                   f'{dds["published"]}, received {dds["received"]}, written {dds["written"]}, '
-                  f'dropped {dds["dropped"]}, reported lost by DDS {dds["lost_in_dds"]}; '
-                  f'recorder CPU {dds["recorder_cpu_share"]:.1%} of a '
+                  f'dropped {dds["dropped"]}; recorder CPU {dds["recorder_cpu_share"]:.1%} of a '
                   f'core (publisher {dds["publisher_cpu_share"]:.1%}); '
                   f'{dds["bytes_per_message_on_disk"]} B/msg on disk '
                   f'({dds["bytes_per_message_cdr"]} B CDR); publisher depth '

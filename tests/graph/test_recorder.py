@@ -112,11 +112,8 @@ def test_counts_match_exactly_at_1khz(graph: Graph, ros: RosClient, tmp_path: Pa
 
     # Stop when the recorder has received everything (its status says so), not after a sleep.
     wait_received(ros, status, {f'{NS}/robot_state': n, f'{NS}/joint_states': n})
-    last = {kv.key: kv.value for kv in status[-1].status[0].values}
-    assert last[f'{NS}/robot_state/lost'] == '0'       # DDS reported no lost sample
     answer = ros.call(Trigger, f'{NS}/stop')
     assert answer.success, answer.message
-    assert 'lost in DDS' not in answer.message
     assert f'{NS}/robot_state: received {n}, written {n}, dropped 0' in answer.message
     assert f'{NS}/joint_states: received {n}, written {n}, dropped 0' in answer.message
     again = ros.call(Trigger, f'{NS}/stop')

@@ -28,14 +28,13 @@ PERIOD_NS = 5_000_000                   # robot_state at 200 Hz
 N_STATES = 300                          # 1.5 s
 #: Replay timing tolerance. The replayer reports its own lateness against the schedule:
 #: max under LATENESS_MAX_MS, at most LATE_FRACTION of the messages more than 5 ms late.
-#: At the subscriber (a Python process sharing 2 cores with the rest), each arrival against
-#: its recorded offset, about the median arrival offset: median under TIMING_P50_S (its
-#: tail is the subscriber's own scheduling, printed, not asserted). The bounds hold on a
-#: shared 2-core machine at load ~30; unloaded, lateness stays near 10 ms and the
-#: subscriber's p90 near 5 ms.
+#: At the subscriber, each message's DDS source timestamp against its recorded offset, about
+#: the median offset: 90 % within TIMING_P90_S, all within TIMING_MAX_S. The bounds hold on
+#: a shared 2-core machine at load ~30; unloaded, lateness stays near 10 ms.
 LATENESS_MAX_MS = 300.0
 LATE_FRACTION = 0.3
-TIMING_P50_S = 0.020
+TIMING_P90_S = 0.050
+TIMING_MAX_S = 0.300
 
 # Offered QoS as the recorder stores them: the replay must offer what live subscribers
 # (control_qos: 200 ms liveliness lease) accept.
@@ -61,10 +60,14 @@ def make_bag(path: Path) -> None:
 
 
 def received_at(ros: RosClient, msg_type: Any, topic: str, qos: Any) -> tuple[list[Any], Any]:
-    """Subscribe; each message is stored with its monotonic arrival time (ns)."""
+    """Subscribe; each message is stored with its DDS source timestamp (ns, system clock):
+    when the replayer wrote it, as the subscriber sees it, independent of how late this test
+    process (on a loaded machine) gets to take it."""
     got: list[Any] = []
-    sub = ros.node.create_subscription(
-        msg_type, topic, lambda m: got.append((time.monotonic_ns(), m)), qos)
+
+    def on_message(msg: Any, info: Any) -> None:
+        got.append((int(info['source_timestamp']), msg))
+    sub = ros.node.create_subscription(msg_type, topic, on_message, qos)
     return got, sub
 
 
@@ -112,10 +115,11 @@ def test_replay_same_messages_in_order_at_recorded_timing(graph: Graph, ros: Ros
                       proc.log())
     assert match, proc.log()
     lateness_ms, late = float(match.group(1)), int(match.group(2))
-    print(f'replay timing: at the subscriber p50 {p50 * 1e3:.2f} ms, p90 {p90 * 1e3:.2f} ms, '
+    print(f'replay timing (source stamps at the subscriber): p50 {p50 * 1e3:.2f} ms, '
+          f'p90 {p90 * 1e3:.2f} ms, '
           f'max {errors_s[-1] * 1e3:.2f} ms; replayer max lateness {lateness_ms} ms, '
           f'{late} messages > 5 ms late')
-    assert p50 < TIMING_P50_S
+    assert p90 < TIMING_P90_S and errors_s[-1] < TIMING_MAX_S
     assert lateness_ms < LATENESS_MAX_MS and late <= LATE_FRACTION * (N_STATES + 16)
 
     # /clock carries the bag time, never runs backwards, spans the bag.
@@ -144,7 +148,7 @@ def test_pause_seek_rate_and_idle(graph: Graph, ros: RosClient, tmp_path: Path) 
     ros.spin_until(lambda: len(states) == remaining, timeouts.MESSAGE,
                    f'{remaining} states after the seek (got {len(states)})')
     assert [m.tick for _, m in states] == list(range(200, N_STATES))
-    # Rate 2: half the recorded spacing (median of the arrival gaps).
+    # Rate 2: half the recorded spacing (median of the gaps between source stamps).
     gaps = [b[0] - a[0] for a, b in zip(states, states[1:], strict=False)]
     assert abs(statistics.median(gaps) - PERIOD_NS / 2.0) < 1_000_000
     assert proc.alive()                         # at_end=idle

@@ -243,19 +243,37 @@ class LiveConfig:
         return SetParametersResult(successful=True)
 
 
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
+class _StopRequest:
+    """Set by SIGINT/SIGTERM; spin loops poll it between slices (signals are per process)."""
+
+    signum: int | None = None
+
+
+def _request_stop(signum: int, frame: object) -> None:
+    _StopRequest.signum = signum
+
+
+def stop_requested() -> bool:
+    """True once SIGINT or SIGTERM arrived; custom node loops poll it."""
+    return _StopRequest.signum is not None
+
+
+def install_stop_handlers() -> None:
+    """SIGINT and SIGTERM request a clean stop instead of raising inside a callback."""
+    signal.signal(signal.SIGINT, _request_stop)
+    signal.signal(signal.SIGTERM, _request_stop)
 
 
 def spin(executor: Any) -> None:
-    """Spin until shutdown. SIGINT and SIGTERM both end it with KeyboardInterrupt.
+    """Spin until SIGINT/SIGTERM or the context shuts down.
 
     ``EventsExecutor.spin()`` in the Jazzy wheels neither returns nor raises on SIGINT (it
-    busy-loops after the context shuts down), so we spin in bounded slices instead: the
-    Python signal handler runs between slices, at most 0.1 s after the signal.
+    busy-loops after the context shuts down), so we spin in bounded slices and poll the stop
+    request between them: a node stops at most 0.1 s after the signal, with its context
+    still valid so that its shutdown hook can still publish (e.g. a zero-effort command).
     """
-    signal.signal(signal.SIGTERM, _raise_interrupt)
-    while rclpy.ok(context=executor.context):
+    install_stop_handlers()
+    while rclpy.ok(context=executor.context) and not stop_requested():
         executor.spin_once(timeout_sec=0.1)
 
 
@@ -268,8 +286,10 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     ``on_shutdown`` runs before the node is destroyed (save state, send zero effort...).
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args)
+    # rclpy's own handler would shut the context down on SIGINT before on_shutdown runs.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
     code = 0
     try:

@@ -413,19 +413,8 @@ def _on_shutdown(node: Node) -> None:
         node.shutdown()
 
 
-def _make_node() -> ControllerNode:
-    # rclpy's own SIGINT handler shuts the context down before run_node's on_shutdown hook
-    # runs, so the final zero-effort command could not be published. Without it SIGINT is
-    # Python's KeyboardInterrupt, which run_node turns into a clean shutdown with the
-    # context still valid.
-    from rclpy.signals import uninstall_signal_handlers
-
-    uninstall_signal_handlers()
-    return ControllerNode()
-
-
 def main(args: list[str] | None = None) -> int:
-    return run_node(_make_node, args=args, on_shutdown=_on_shutdown)
+    return run_node(ControllerNode, args=args, on_shutdown=_on_shutdown)
 
 
 if __name__ == '__main__':

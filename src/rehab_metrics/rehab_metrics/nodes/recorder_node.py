@@ -29,7 +29,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import Trigger
@@ -158,8 +157,6 @@ class RecorderNode(Node):
         prefix = '/' if ns == '/' else ns + '/'
         self._patterns = [t if t.startswith('/') else prefix + t for t in cfg.topics]
         self._subs: dict[str, Any] = {}
-        self.lost: dict[str, int] = {}
-        self._lost_logged = 0
         self._refused: set[str] = set()
         self._error_reported = False
         self.pub_status = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
@@ -203,24 +200,17 @@ class RecorderNode(Node):
                 self._refuse(topic, f'cannot be recorded: {exc}')
                 continue
             qos = request_qos([i.qos_profile for i in infos], self.config.queue_depth)
+            # No message_lost event callback: with rclpy's EventsExecutor (Jazzy wheels) a
+            # stream of those events under overload stalled the node for minutes
+            # (bench/recorder.py, 6 x 1 kHz at load 30). Loss before the subscription shows
+            # as published > received in the bench and in the session runner's counts.
             self._subs[topic] = self.create_subscription(
-                cls, topic, self._callback(topic), qos, raw=True,
-                event_callbacks=SubscriptionEventCallbacks(
-                    message_lost=self._lost_callback(topic)))
+                cls, topic, self._callback(topic), qos, raw=True)
             self.get_logger().info(f'recording {topic} [{msgtype}]')
 
     def _refuse(self, topic: str, why: str) -> None:
         self._refused.add(topic)
         self.get_logger().warning(f'{topic} {why}')
-
-    def _lost_callback(self, topic: str) -> Callable[[Any], None]:
-        """DDS reports samples that never reached the subscription (a publisher's history
-        overwrote them before the recorder took them): counted, logged, never silent."""
-        def on_lost(info: Any) -> None:
-            # Cheap on purpose: under overload the events come in bursts. The counts are
-            # logged with the status and at close.
-            self.lost[topic] = int(info.total_count)
-        return on_lost
 
     def _callback(self, topic: str) -> Callable[[bytes], None]:
         def on_message(data: bytes) -> None:
@@ -247,7 +237,6 @@ class RecorderNode(Node):
             return 'no bag'
         counts = writer.counts()
         parts = [f'{t}: received {c.received}, written {c.written}, dropped {c.dropped}'
-                 + (f', lost in DDS {self.lost[t]}' if self.lost.get(t) else '')
                  for t, c in sorted(counts.items())]
         total_r = sum(c.received for c in counts.values())
         total_w = sum(c.written for c in counts.values())
@@ -260,13 +249,6 @@ class RecorderNode(Node):
         return self.writer if self.writer is not None else self._closed_writer
 
     def _publish_status(self) -> None:
-        total_lost = sum(self.lost.values())
-        if total_lost > self._lost_logged:
-            self._lost_logged = total_lost
-            per_topic = ', '.join(f'{t} {n}' for t, n in sorted(self.lost.items()) if n)
-            self.get_logger().warning(
-                f'DDS lost {total_lost} samples before they reached the recorder ({per_topic})'
-                ': publishers overwrote them while the recorder fell behind')
         writer = self.writer_for_counts
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: recorder',
                                   hardware_id=str(self.bag_path))
@@ -277,8 +259,8 @@ class RecorderNode(Node):
             status.level, status.message = DiagnosticStatus.ERROR, writer.error
         elif self.writer is None:
             status.level, status.message = DiagnosticStatus.OK, 'stopped, bag closed'
-        elif any(c.dropped for c in counts.values()) or any(self.lost.values()):
-            status.level, status.message = DiagnosticStatus.WARN, 'messages dropped or lost'
+        elif any(c.dropped for c in counts.values()):
+            status.level, status.message = DiagnosticStatus.WARN, 'messages dropped'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'recording'
         values = [KeyValue(key='file', value=str(writer.current_file)),
@@ -286,8 +268,7 @@ class RecorderNode(Node):
         for topic, c in sorted(counts.items()):
             values += [KeyValue(key=f'{topic}/received', value=str(c.received)),
                        KeyValue(key=f'{topic}/written', value=str(c.written)),
-                       KeyValue(key=f'{topic}/dropped', value=str(c.dropped)),
-                       KeyValue(key=f'{topic}/lost', value=str(self.lost.get(topic, 0)))]
+                       KeyValue(key=f'{topic}/dropped', value=str(c.dropped))]
         status.values = values
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = self.get_clock().now().to_msg()

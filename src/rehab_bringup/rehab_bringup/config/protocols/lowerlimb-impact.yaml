@@ -22,12 +22,12 @@ sim:
   # Where the relaxed leg rests with zero torque (the graph idles transparent before the
   # session starts); the exercise then moves to the posture and holds it.
   initial_position: [0.0, 1.607, 0.785]
-  # A short hard blow at the foot, mapped to the three joints (N*m): enough to exceed the
-  # knee and ankle torque limits.
+  # A short hard blow at the foot, as joint torques (N*m): the knee is driven into its
+  # 20 N*m limit; short enough that no joint exceeds the supervisor's velocity limits
+  # (1.1 x 3 / 4 / 5 rad/s), which would rightly e-stop the robot.
   disturbance:
-    - {type: impulse, joint: hip, magnitude: 60.0, start: 4.0, duration: 0.05}
-    - {type: impulse, joint: knee, magnitude: 40.0, start: 4.0, duration: 0.05}
-    - {type: impulse, joint: ankle, magnitude: 25.0, start: 4.0, duration: 0.05}
+    - {type: impulse, joint: hip, magnitude: 60.0, start: 4.0, duration: 0.02}
+    - {type: impulse, joint: knee, magnitude: 30.0, start: 4.0, duration: 0.02}
 trials:
   duration: 10.0
   settle: 0.0
@@ -46,9 +46,9 @@ trials:
                                       max_error: [0.03, 0.03, 0.03],
                                       max_torque: [50.0, 20.0, 10.0]}
 expect:
-  - check: effort_max.ankle >= 0.95 * 10
+  - check: effort_max.knee >= 0.95 * 20
     for_each: level
-    why: the impact drives the ankle to its 10 N*m torque limit
+    why: the impact drives the knee to its 20 N*m torque limit
   - check: final_error.hip < 0.02
     for_each: level
     why: the hip returns to its posture after the impact
