@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Median cost of one ``Controller.step`` for every registered controller (not a test).
 
-Usage: .venv/bin/python bench/control_step.py [--steps N] [--repeats R]
+Usage: .venv/bin/python bench/control_step.py [--steps N] [--repeats R] [--quick]
+       [--json PATH]
 
 Each controller is built with its defaults for the joint count of its seed robot and fed a
 slowly varying synthetic input; the script prints the median (and 90th percentile) wall
@@ -13,9 +14,15 @@ from __future__ import annotations
 import argparse
 import math
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import Output  # noqa: E402
 
 from rehab_control.core.base import ControlInput
 from rehab_control.core.registry import CONTROLLERS, make_controller
@@ -57,7 +64,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--steps', type=int, default=2000, help='steps per repeat')
     parser.add_argument('--repeats', type=int, default=5, help='repeats per controller')
+    parser.add_argument('--quick', action='store_true', help='500 steps x 2 repeats')
+    parser.add_argument('--json', type=Path, default=None, help='write results (bench/common)')
     args = parser.parse_args()
+    if args.quick:
+        args.steps, args.repeats = min(args.steps, 500), min(args.repeats, 2)
+    out = Output('control_step', args.quick)
     dt = 1e-3
     print(f'{"controller":<16} {"joints":>6} {"median us":>10} {"p90 us":>8}')
     for name in CONTROLLERS:
@@ -73,6 +85,9 @@ def main() -> int:
         samples.sort()
         p90 = samples[int(0.9 * (len(samples) - 1))]
         print(f'{name:<16} {n:>6} {statistics.median(samples):>10.1f} {p90:>8.1f}')
+        # Share of a 1 kHz period the median step takes (no limit: pure Python cost).
+        out.add(f'control step {name} median', statistics.median(samples), 'us')
+    out.write(args.json)
     return 0
 
 

@@ -2,6 +2,11 @@
 """Simulator rates per robot (not a test), measured in one run.
 
 Usage: .venv/bin/python bench/sim_rates.py [--seconds S] [--robots elbow,finger,...]
+       [--quick] [--json PATH]
+
+With ``--json`` the rows are the lock-step ticks/s per robot beside its limit, the raw
+``mj_step`` rate divided by the robot's physics substeps per tick (the tick rate physics
+alone would allow), and the real-time factor (lock-step ticks/s / control rate).
 
 For every robot it prints:
 
@@ -31,6 +36,10 @@ import mujoco
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+sys.path.insert(0, str(ROOT / 'bench'))
+
+from common import Output  # noqa: E402
 
 from rehab_sim.core.patient import load_profile  # noqa: E402
 from rehab_sim.core.robots import robot_names  # noqa: E402
@@ -131,7 +140,12 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     parser.add_argument('--seconds', type=float, default=3.0)
     parser.add_argument('--robots', default=','.join(robot_names()))
+    parser.add_argument('--quick', action='store_true', help='1 s per robot')
+    parser.add_argument('--json', type=Path, default=None, help='write results (bench/common)')
     args = parser.parse_args()
+    if args.quick:
+        args.seconds = min(args.seconds, 1.0)
+    out = Output('sim_rates', args.quick)
     from tests.support.ros_harness import DomainLease
     lease = DomainLease()
     try:
@@ -139,14 +153,24 @@ def main() -> int:
               f'{"lockstep ticks/s":>17} {"misses":>7}')
         for robot in args.robots.split(','):
             from rehab_sim.core.robots import get_robot
-            rate = get_robot(robot).control_rate
-            mj = mj_rate(robot)
+            spec = get_robot(robot)
+            rate = spec.control_rate
+            mj = mj_rate(robot, 5000 if args.quick else 20000)
             core = core_rate(robot)
             ls, misses = lockstep_rate(robot, args.seconds, lease.domain_id)
             print(f'{robot:<11} {rate:>8.0f} {mj:>11.0f} {core:>13.0f} {ls:>17.0f} '
                   f'{misses:>7d}', flush=True)
+            physics_ticks = mj / max(1, int(spec.substeps))
+            out.add(f'lockstep {robot} ticks/s', ls, 'ticks/s', limit=physics_ticks)
+            out.add(f'lockstep {robot} real-time factor', ls / rate, 'x')
+            out.add(f'lockstep {robot} core ticks/s (no ROS)', core, 'ticks/s',
+                    limit=physics_ticks)
+            out.details[robot] = {'control_rate': rate, 'substeps': spec.substeps,
+                                  'mj_step_per_s': mj, 'core_ticks_per_s': core,
+                                  'lockstep_ticks_per_s': ls, 'lockstep_misses': misses}
     finally:
         lease.release()
+    out.write(args.json)
     return 0
 
 

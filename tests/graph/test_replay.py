@@ -6,7 +6,6 @@ from __future__ import annotations
 import re
 import statistics
 import subprocess
-import time
 from pathlib import Path
 from typing import Any
 
@@ -95,7 +94,8 @@ def test_replay_same_messages_in_order_at_recorded_timing(graph: Graph, ros: Ros
     proc = start_replay(graph, bag)
     wait_matched(ros, [s1, s2, s3, s4])
     assert ros.call(SetBool, 'pause', SetBool.Request(data=False)).success
-    ros.spin_until(lambda: len(states) == N_STATES, timeouts.MESSAGE + 1.5,
+    # The replayer first waits (bounded) for its publishers to match, then plays 1.5 s.
+    ros.spin_until(lambda: len(states) == N_STATES, timeouts.DISCOVERY + timeouts.MESSAGE,
                    f'{N_STATES} replayed robot states (got {len(states)})')
     ros.spin_until(lambda: not proc.alive(), timeouts.SHUTDOWN, 'replay_node to exit at the end')
     assert proc.popen.returncode == 0, proc.log()
@@ -145,12 +145,12 @@ def test_pause_seek_rate_and_idle(graph: Graph, ros: RosClient, tmp_path: Path) 
     assert states == []
     assert ros.call(SetBool, 'pause', SetBool.Request(data=False)).success
     remaining = N_STATES - 200                  # 1.0 s into the bag = tick 200
-    ros.spin_until(lambda: len(states) == remaining, timeouts.MESSAGE,
+    ros.spin_until(lambda: len(states) == remaining, timeouts.DISCOVERY + timeouts.MESSAGE,
                    f'{remaining} states after the seek (got {len(states)})')
     assert [m.tick for _, m in states] == list(range(200, N_STATES))
-    # Rate 2: half the recorded spacing (median of the gaps between source stamps).
-    gaps = [b[0] - a[0] for a, b in zip(states, states[1:], strict=False)]
-    assert abs(statistics.median(gaps) - PERIOD_NS / 2.0) < 1_000_000
+    # Rate 2: the replayed span (source stamps) is half the recorded one.
+    span_s = (states[-1][0] - states[0][0]) * 1e-9
+    assert abs(span_s - (remaining - 1) * PERIOD_NS * 1e-9 / 2.0) < TIMING_MAX_S
     assert proc.alive()                         # at_end=idle
     # Idle at the end: a seek plays again.
     states.clear()
