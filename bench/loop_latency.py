@@ -12,17 +12,28 @@ echoing that stamp and tick arrives. It starts
   same stamp out, no computation) - the raw DDS ping-pong with the same message types and
   sizes,
 
-one after the other, and reports per robot: latency p50 / p99 / max (ms), achieved rate
-(Hz) and deadline misses (the answer to tick k not in before tick k + 1 is sent).
+one after the other, and reports per robot: latency p50 / p99 / p99.9 / max (ms), achieved
+rate (Hz), deadline misses (the answer to tick k not in before tick k + 1 is sent), the share
+of ticks answered within one period and the longest run of consecutive misses.
+
+Peer ``sim`` (``--peers ...,sim``) is the real loop: ``sim_node`` in real-time mode and
+``controller_node``, both subprocesses; this process only observes (RobotState and
+EffortCommand subscriptions). Latency there is the arrival of the EffortCommand here (wall
+clock, ``time.time_ns``) minus the stamp of the RobotState it answers (the sim stamps with
+the system clock when it publishes): the command reaches the sim and this observer from one
+publish, so it is the sim's view plus/minus delivery jitter. A tick is answered within one
+period when that latency is below 1 / rate. ``--pair a,b`` runs two sim + controller pairs
+at once (namespaces /a, /b), the two-robot station.
 
 Usage: .venv/bin/python bench/loop_latency.py [--duration 60] [--robots elbow,rehabroby]
-Exit code 0; results as a table on stdout and, with --json PATH, as JSON.
+       [--peers echo,controller,sim] [--pair elbow,rehabroby] [--quick] [--json PATH]
+Exit code 0; results as a table on stdout and, with --json PATH, in the bench/common shape
+(rows: the sim / controller loop beside the raw echo ping-pong of the same robot as limit).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import signal
 import subprocess
@@ -33,6 +44,9 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from common import Output, longest_run  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 VENV_BIN = ROOT / '.venv' / 'bin'
@@ -137,10 +151,14 @@ def measure(robot: Any, peer: str, duration: float, domain: int, logdir: Path
             executor.spin_once(timeout_sec=0.01)
         ticks = range(warmup, total)
         lat = np.array([(arrivals[k] - sent[k]) / 1e6 for k in ticks if k in arrivals])
-        misses = sum(1 for k in ticks if k not in arrivals or (
+        flags = [k not in arrivals or (
             k + 1 in sent and arrivals[k] > sent[k + 1]) or (
-            k + 1 not in sent and arrivals[k] - sent[k] > period_ns))
+            k + 1 not in sent and arrivals[k] - sent[k] > period_ns) for k in ticks]
+        misses = sum(flags)
         return {
+            'p999_ms': float(np.percentile(lat, 99.9)) if lat.size else float('nan'),
+            'within_period': 1.0 - misses / max(1, len(ticks)),
+            'longest_miss_run': float(longest_run(flags)),
             'robot': robot.name, 'peer': peer, 'rate_hz': robot.control_rate,
             'achieved_hz': (total - warmup - 1) / ((end_ns - start_ns) / 1e9),
             'ticks': float(len(ticks)), 'answered': float(lat.size),
@@ -156,6 +174,133 @@ def measure(robot: Any, peer: str, duration: float, domain: int, logdir: Path
         stop(proc)
 
 
+def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path
+                ) -> list[dict[str, float]]:
+    """sim_node (real time) + controller_node per robot, all at once; this process observes."""
+    import rclpy
+    from rclpy.experimental import EventsExecutor
+
+    from rehab_interfaces.msg import EffortCommand, RobotState, SessionState
+    from rehab_sim import contract
+
+    procs = []
+    ns = {r.name: (f'/{r.name}' if len(robots) > 1 else '') for r in robots}
+    for r in robots:
+        remap = ['-r', f'__ns:={ns[r.name]}'] if ns[r.name] else []
+        procs.append(start([str(VENV_BIN / 'sim_node'), '--ros-args', *remap,
+                            '-p', f'robot:={r.name}', '-p', 'mode:=realtime',
+                            '-p', 'patient:=' + ('arm_healthy' if r.name == 'planar_arm'
+                                                 else 'healthy')],
+                           domain, logdir / f'{r.name}-sim.log'))
+        procs.append(start([str(VENV_BIN / 'controller_node'), '--ros-args', *remap,
+                            '-p', f'robot:={r.name}',
+                            '-p', f'controller:={r.default_controller}'],
+                           domain, logdir / f'{r.name}-simctl.log'))
+    context = rclpy.Context()
+    rclpy.init(context=context, domain_id=domain)
+    node = rclpy.create_node('loop_observer', context=context)
+    executor = EventsExecutor(context=context)
+    executor.add_node(node)
+    stamps: dict[str, dict[int, int]] = {r.name: {} for r in robots}
+    cmds: dict[str, dict[int, int]] = {r.name: {} for r in robots}
+    sim_misses: dict[str, int] = {}
+    sups = []
+    for r in robots:
+        base = ns[r.name] + '/' if ns[r.name] else ''
+
+        def on_state(m: Any, name: str = r.name) -> None:
+            stamps[name].setdefault(int(m.tick), m.header.stamp.sec * 1_000_000_000
+                                    + m.header.stamp.nanosec)
+            sim_misses[name] = int(m.deadline_misses)
+
+        def on_cmd(m: Any, name: str = r.name) -> None:
+            cmds[name].setdefault(int(m.tick), time.time_ns())
+
+        node.create_subscription(RobotState, base + contract.ROBOT_STATE, on_state,
+                                 contract.control_qos())
+        node.create_subscription(EffortCommand, base + contract.EFFORT_COMMAND, on_cmd,
+                                 contract.control_qos())
+        sup = node.create_publisher(SessionState, base + contract.SUPERVISOR_STATE,
+                                    contract.latched_qos())
+        sup.publish(SessionState(state=SessionState.STATE_RUNNING,
+                                 mode=SessionState.MODE_ACTIVE_ASSIST))
+        sups.append(sup)
+    try:
+        deadline = time.monotonic() + 60.0
+        while not all(len(cmds[r.name]) > 0 and len(stamps[r.name]) > 0 for r in robots):
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline or any(p.poll() is not None for p in procs):
+                raise RuntimeError('sim / controller did not start answering')
+        warm_end = time.monotonic() + 1.0      # warm-up: first allocations, discovery
+        while time.monotonic() < warm_end:
+            executor.spin_once(timeout_sec=0.01)
+        first = {r.name: max(stamps[r.name]) + 1 for r in robots}
+        miss0 = dict(sim_misses)
+        end = time.monotonic() + duration
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+        last = {r.name: max(stamps[r.name]) for r in robots}
+        tail = time.monotonic() + 0.3
+        while time.monotonic() < tail:
+            executor.spin_once(timeout_sec=0.01)
+        out = []
+        for r in robots:
+            st, cm = stamps[r.name], cmds[r.name]
+            period_ns = int(round(1e9 / r.control_rate))
+            ticks = range(first[r.name], last[r.name] + 1)
+            lat_ns = [cm[k] - st[k] for k in ticks if k in st and k in cm]
+            lat = np.array(lat_ns, dtype=float) / 1e6
+            flags = [not (k in st and k in cm and cm[k] - st[k] <= period_ns) for k in ticks]
+            t_first, t_last = st.get(first[r.name]), st.get(last[r.name])
+            achieved = ((len(ticks) - 1) / ((t_last - t_first) / 1e9)
+                        if t_first and t_last and t_last > t_first else float('nan'))
+            out.append({
+                'robot': r.name, 'peer': 'sim' if len(robots) == 1 else 'sim-pair',
+                'rate_hz': r.control_rate, 'achieved_hz': achieved,
+                'ticks': float(len(ticks)), 'states_seen': float(sum(k in st for k in ticks)),
+                'answered': float(lat.size),
+                'p50_ms': float(np.percentile(lat, 50)) if lat.size else float('nan'),
+                'p99_ms': float(np.percentile(lat, 99)) if lat.size else float('nan'),
+                'p999_ms': float(np.percentile(lat, 99.9)) if lat.size else float('nan'),
+                'max_ms': float(lat.max()) if lat.size else float('nan'),
+                'deadline_misses': float(sum(flags)),
+                'within_period': 1.0 - sum(flags) / max(1, len(ticks)),
+                'longest_miss_run': float(longest_run(flags)),
+                'sim_deadline_misses': float(sim_misses.get(r.name, 0)
+                                             - miss0.get(r.name, 0)),
+            })
+        return out
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        for p in procs:
+            stop(p)
+
+
+def _rows(out: Output, results: list[dict[str, Any]]) -> None:
+    """Common-shape rows: each sim / controller loop beside the echo of the same robot."""
+    echo = {r['robot']: r for r in results if r['peer'] == 'echo'}
+    for r in results:
+        rate = int(r['rate_hz'])
+        label = f"loop {r['robot']} {rate} Hz {r['peer']}"
+        lim = echo.get(r['robot']) if r['peer'] != 'echo' else None
+        hot = rate >= 1000 and r['peer'] != 'echo'
+
+        def g(key: str, lim: dict[str, Any] | None = lim) -> float | None:
+            return lim[key] if lim else None
+        out.add(f'{label} achieved rate', r['achieved_hz'], 'Hz', limit=r['rate_hz'])
+        out.add(f'{label} latency p50', r['p50_ms'], 'ms', limit=g('p50_ms'))
+        out.add(f'{label} latency p99', r['p99_ms'], 'ms', limit=g('p99_ms'),
+                target='< 2' if hot else None)
+        out.add(f'{label} latency p99.9', r['p999_ms'], 'ms', limit=g('p999_ms'))
+        out.add(f'{label} latency max', r['max_ms'], 'ms', limit=g('max_ms'))
+        out.add(f'{label} answered within 1 period', r['within_period'], 'fraction',
+                limit=g('within_period'), target='>= 0.99' if hot else None)
+        out.add(f'{label} longest miss run', r['longest_miss_run'], 'ticks',
+                limit=g('longest_miss_run'), target='< 20' if hot else None)
+
+
 def main(argv: list[str] | None = None) -> int:
     from rehab_sim.core.robots import get_robot, robot_names
 
@@ -163,23 +308,50 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--duration', type=float, default=60.0, help='seconds per run')
     ap.add_argument('--robots', default=','.join(robot_names()))
     ap.add_argument('--domain', type=int, default=int(os.environ.get('ROS_DOMAIN_ID', '91')))
+    ap.add_argument('--peers', default='echo,controller',
+                    help='per robot, in order: echo (raw DDS ping-pong, the limit), '
+                         'controller (controller_node driven from here), sim (sim_node '
+                         'real time + controller_node, observed)')
+    ap.add_argument('--pair', default='', help='two robots run at once (sim + controller '
+                    'each, namespaced), e.g. elbow,rehabroby')
+    ap.add_argument('--sim-duration', type=float, default=None,
+                    help='seconds per sim run (default: --duration)')
+    ap.add_argument('--quick', action='store_true', help='3 s per run')
     ap.add_argument('--json', type=Path, default=None)
     args = ap.parse_args(argv)
+    if args.quick:
+        args.duration = min(args.duration, 3.0)
+        args.sim_duration = min(args.sim_duration or 3.0, 3.0)
+    sim_duration = args.sim_duration or args.duration
+    out = Output('loop_latency', args.quick)
     results = []
+
+    def show(r: dict[str, Any]) -> None:
+        results.append(r)
+        print(f"{r['robot']:<11} {r['peer']:<10} {r['rate_hz']:6.0f} Hz -> "
+              f"{r['achieved_hz']:7.1f} Hz  p50 {r['p50_ms']:6.3f}  p99 "
+              f"{r['p99_ms']:6.3f}  p99.9 {r['p999_ms']:6.3f}  max {r['max_ms']:7.3f} ms  "
+              f"misses {int(r['deadline_misses'])}/{int(r['ticks'])} (longest run "
+              f"{int(r['longest_miss_run'])})", flush=True)
+
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.robots.split(','):
             robot = get_robot(name)
-            for peer in ('echo', 'controller'):
-                r = measure(robot, peer, args.duration, args.domain, Path(tmp))
-                results.append(r)
-                print(f"{r['robot']:<11} {r['peer']:<10} {r['rate_hz']:6.0f} Hz -> "
-                      f"{r['achieved_hz']:7.1f} Hz  p50 {r['p50_ms']:6.3f}  p99 "
-                      f"{r['p99_ms']:6.3f}  max {r['max_ms']:7.3f} ms  misses "
-                      f"{int(r['deadline_misses'])}/{int(r['ticks'])}", flush=True)
+            for peer in args.peers.split(','):
+                if peer == 'sim':
+                    for r in measure_sim([robot], sim_duration, args.domain, Path(tmp)):
+                        show(r)
+                else:
+                    show(measure(robot, peer, args.duration, args.domain, Path(tmp)))
+        if args.pair:
+            pair = [get_robot(n) for n in args.pair.split(',')]
+            for r in measure_sim(pair, sim_duration, args.domain, Path(tmp)):
+                show(r)
     load = os.getloadavg()
     print(f'load average during the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
-    if args.json:
-        args.json.write_text(json.dumps({'results': results, 'loadavg': load}, indent=1))
+    _rows(out, results)
+    out.details['runs'] = results
+    out.write(args.json)
     return 0
 
 

@@ -17,6 +17,12 @@ Usage::
     .venv/bin/python bench/recorder.py                  # 3 and 6 topics, 60 s each
     .venv/bin/python bench/recorder.py --duration 600   # the 10-minute soak
     .venv/bin/python bench/recorder.py --topics 3 --duration 10 --json out.json
+    .venv/bin/python bench/recorder.py --quick          # 3 and 6 topics, 10 s each
+
+With ``--json`` the rows (bench/common shape) per topic count are: messages lost
+(published - written, target 0), messages published, the recorder's CPU share beside the
+writer-alone share at the same rate (target <= 25 % of a core) and bytes per message on disk
+beside the writer alone.
 
 Runs on the loopback interface only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
 """
@@ -24,7 +30,6 @@ Runs on the loopback interface only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import re
 import shutil
@@ -47,6 +52,9 @@ from rehab_interfaces.msg import ControllerStatus, EffortCommand, RobotState, Ta
 from rehab_metrics.core.bag import BagWriter  # noqa: E402
 from rehab_sim import contract  # noqa: E402
 from tests.support.ros_harness import DomainLease, Graph, RosClient  # noqa: E402
+
+sys.path.insert(0, str(ROOT / 'bench'))
+from common import Output  # noqa: E402
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
@@ -235,7 +243,11 @@ def main() -> int:
                              'reliable publisher overwrites unacknowledged samples beyond it')
     parser.add_argument('--json', type=Path, help='also write the results here')
     parser.add_argument('--keep', action='store_true', help='keep the bags')
+    parser.add_argument('--quick', action='store_true', help='10 s per topic count')
     args = parser.parse_args()
+    if args.quick:
+        args.duration = min(args.duration, 10.0)
+    out = Output('recorder', args.quick)
     work = Path(tempfile.mkdtemp(prefix='rehab-bench-recorder-'))
     results = []
     try:
@@ -261,8 +273,19 @@ def main() -> int:
             print(f'bags kept in {work}')
         else:
             shutil.rmtree(work, ignore_errors=True)
+    for r in results:
+        dds, limit = r['dds'], r['limit']
+        label = f"recorder {dds['topics']} topics x {dds['rate_hz']:.0f} Hz"
+        out.add(f'{label} lost (published - written)', dds['published'] - dds['written'],
+                'messages', target='<= 0')
+        out.add(f'{label} published', dds['published'], 'messages')
+        out.add(f'{label} recorder CPU', dds['recorder_cpu_share'], 'core',
+                limit=limit['cpu_share_at_rate'], target='<= 0.25')
+        out.add(f'{label} bytes/message on disk', dds['bytes_per_message_on_disk'], 'B',
+                limit=limit['bytes_per_message_on_disk'])
+    out.details['runs'] = results
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2))
+        out.write(args.json)
     return 0
 
 

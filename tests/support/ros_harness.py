@@ -91,7 +91,10 @@ def _scalar(value: Any) -> str:
     if isinstance(value, float):
         return repr(value)
     if isinstance(value, str):
-        return value if value else "''"
+        # rcl parses -p values as YAML: quote strings so that JSON or 'true' stay strings.
+        if value[:1] in ('"', "'"):
+            return value
+        return "'" + value.replace("'", "''") + "'"
     return str(value)
 
 

@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from rehab_sim import ros_util
 from rehab_sim.ros_util import StartupError
 
-__all__ = ['declare_config', 'declare_value', 'load_robot', 'steady_clock']
+__all__ = ['declare_value', 'load_robot', 'steady_clock']
 
 
 def load_robot(name: str) -> Any:
@@ -42,30 +40,3 @@ def declare_value(node: Node, name: str, default: Any, description: str) -> Any:
     except Exception as exc:  # rclpy raises several types for invalid overrides
         raise StartupError(f'parameter {name!r}: {exc}') from exc
 
-
-def declare_config(node: Node, cls: type[Any], prefix: str = '',
-                   defaults: Mapping[str, Any] | None = None) -> Any:
-    """:func:`rehab_sim.ros_util.declare_config`, tolerating empty-array defaults.
-
-    Adapter: ros_util declares an empty-tuple field by type only and then calls
-    ``node.get_parameter``, which raises ParameterUninitializedException in Jazzy when no
-    override was given. While it runs, ``get_parameter`` answers an unset parameter with a
-    NOT_SET value, which ros_util already maps to the empty tuple. Remove once ros_util
-    reads the value returned by ``declare_parameter``.
-    """
-    from rclpy.exceptions import ParameterUninitializedException
-    from rclpy.parameter import Parameter
-
-    original = node.get_parameter
-
-    def get_parameter(name: str) -> Parameter:
-        try:
-            return original(name)
-        except ParameterUninitializedException:
-            return Parameter(name, Parameter.Type.NOT_SET)
-
-    node.get_parameter = get_parameter  # type: ignore[method-assign]
-    try:
-        return ros_util.declare_config(node, cls, prefix, defaults)
-    finally:
-        del node.get_parameter

@@ -34,7 +34,7 @@ from rehab_control.core.modes import ModeConfig, ModePolicy, notify_applied, pre
 from rehab_control.core.registry import CONTROLLERS
 from rehab_control.core.supervisor import Mode, State
 from rehab_control.errors import ConfigError
-from rehab_control.nodes.common import declare_config, declare_value, load_robot, steady_clock
+from rehab_control.nodes.common import declare_value, load_robot, steady_clock
 from rehab_interfaces.msg import (
     ControllerStatus,
     EffortCommand,
@@ -45,7 +45,7 @@ from rehab_interfaces.msg import (
     Target,
 )
 from rehab_sim import contract
-from rehab_sim.ros_util import LiveConfig, StartupError, run_node
+from rehab_sim.ros_util import LiveConfig, StartupError, declare_config, run_node
 
 STATE_FILE_VERSION = 1
 

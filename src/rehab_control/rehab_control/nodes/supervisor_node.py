@@ -45,11 +45,11 @@ from rehab_control.core.supervisor import (
     check_limits,
     robot_at_rest,
 )
-from rehab_control.nodes.common import declare_config, declare_value, load_robot, steady_clock
+from rehab_control.nodes.common import declare_value, load_robot, steady_clock
 from rehab_interfaces.msg import ControllerStatus, EffortCommand, RobotState, SessionState, Target
 from rehab_interfaces.srv import SetMode, StartSession
 from rehab_sim import contract
-from rehab_sim.ros_util import StartupError, run_node
+from rehab_sim.ros_util import StartupError, declare_config, run_node
 
 _SAFE = (State.ESTOP, State.FAULT)
 #: States with a session under way: staleness and lost nodes e-stop only here.

@@ -30,11 +30,11 @@ from rehab_control.core import trajectories as tr
 from rehab_control.core.notes import NoteTrajectory, choose_blocked, default_song_path, load_song
 from rehab_control.core.supervisor import State
 from rehab_control.errors import SongError, TrajectoryError
-from rehab_control.nodes.common import declare_config, declare_value, load_robot
+from rehab_control.nodes.common import declare_value, load_robot
 from rehab_interfaces.msg import NoteArray, RobotState, SessionState, Target
 from rehab_interfaces.srv import PathFile, TeachPoint
 from rehab_sim import contract
-from rehab_sim.ros_util import StartupError, run_node
+from rehab_sim.ros_util import StartupError, declare_config, run_node
 
 INF = math.inf
 KINDS = ('sinusoid', 'min_jerk', 'point_to_point', 'random_targets', 'centre_out',

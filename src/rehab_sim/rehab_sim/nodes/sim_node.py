@@ -131,32 +131,6 @@ class SimNodeConfig:
 LENGTH_PARAMS = ('upper_arm', 'forearm', 'thigh', 'shank', 'foot')
 
 
-def _declare(node: Node, cls: type[Any]) -> Any:
-    """ros_util.declare_config, tolerating empty-array defaults without an override.
-
-    In Jazzy ``get_parameter`` raises ParameterUninitializedException for an array parameter
-    declared by type only; ros_util maps a NOT_SET value to the empty tuple, so answer
-    NOT_SET while it runs (same adapter as rehab_control.nodes.common; remove once
-    ros_util reads the value that ``declare_parameter`` returns).
-    """
-    from rclpy.exceptions import ParameterUninitializedException
-    from rclpy.parameter import Parameter
-
-    original = node.get_parameter
-
-    def get_parameter(name: str) -> Parameter:
-        try:
-            return original(name)
-        except ParameterUninitializedException:
-            return Parameter(name, Parameter.Type.NOT_SET)
-
-    node.get_parameter = get_parameter  # type: ignore[method-assign]
-    try:
-        return declare_config(node, cls)
-    finally:
-        del node.get_parameter
-
-
 def _raise_interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt
 
@@ -166,7 +140,7 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__('sim')
-        cfg = _declare(self, SimNodeConfig)
+        cfg = declare_config(self, SimNodeConfig)
         self.cfg = cfg
         try:
             self.robot = get_robot(cfg.robot)
