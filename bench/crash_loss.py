@@ -13,7 +13,8 @@ truncated MCAP) and
 
 both on the system clock (the recorder stamps log times with its receive time). Reported:
 median and max over the trials, beside the target (max <= 250 ms), the messages read back
-vs published before the kill, and whether every bag could be opened.
+vs published before the kill (also as ms of data: (published - read back) / topics /
+rate, which adds what was still queued in DDS), and whether every bag could be opened.
 
 Usage: .venv/bin/python bench/crash_loss.py [--trials 10] [--rate 1000] [--quick]
        [--json PATH]
@@ -98,8 +99,12 @@ def trial(index: int, rate: float, work: Path, rng: random.Random) -> dict[str, 
             print(f'trial {index}: bag not readable: {exc}', flush=True)
             opened, truncated, n, last = False, True, 0, 0
         lost_ms = (kill_ns - last) / 1e6 if last else run_for * 1e3
+        # The same loss counted in messages: published before the kill but not in the bag
+        # (also counts what was still queued in DDS / not yet taken by the recorder).
+        by_count_ms = (published - n) / len(TOPICS) / rate * 1e3
         return {'trial': index, 'recorded_s': round(run_for, 3), 'published': published,
-                'read_back': n, 'lost_ms': round(lost_ms, 2), 'opened': opened,
+                'read_back': n, 'lost_ms': round(lost_ms, 2),
+                'lost_by_count_ms': round(by_count_ms, 2), 'opened': opened,
                 'truncated': truncated}
     finally:
         graph.stop_all()
@@ -130,6 +135,8 @@ def main() -> int:
     lost = [t['lost_ms'] for t in trials]
     out.add('crash loss median', percentile(lost, 50), 'ms')
     out.add('crash loss max', max(lost, default=float('nan')), 'ms', target='<= 250')
+    out.add('crash loss by count max (published, not in the bag)',
+            max((t['lost_by_count_ms'] for t in trials), default=float('nan')), 'ms')
     out.add('crash: bags readable after SIGKILL', sum(t['opened'] for t in trials) / max(
         1, len(trials)), 'fraction', target='>= 1')
     out.details['trials'] = trials

@@ -198,6 +198,8 @@ def main() -> int:
         out.add(f'e-stop {args.robot} ({trigger}) -> supervisor ESTOP p99',
                 percentile(sup, 99), 'ms')
         out.details[trigger] = {'n': len(lat), 'to_sim_ms': lat, 'to_supervisor_ms': sup}
+    out.add('e-stop trials without a result (no clear state / no e-stop within 5 s)',
+            res['failed'], 'trials')
     out.details['failed_trials'] = res['failed']
     print(f"failed trials: {res['failed']}")
     out.write(args.json)

@@ -49,8 +49,12 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
               'elbow,rehabroby', '--quick'],
              ['--robots', 'elbow', '--peers', 'echo,sim', '--duration', '60',
               '--sim-duration', '600']),
-    'recorder': ('recorder.py', ['--topics', '3', '6', '--duration', '120'], ['--quick'],
-                 ['--topics', '3', '6', '--duration', '300']),
+    # Publisher depth 1000 = rehab_sim.contract.control_qos(), what the sim and controller
+    # publish with (recorder.py's own default of 10 predates that contract change).
+    'recorder': ('recorder.py', ['--topics', '3', '6', '--duration', '120',
+                                 '--publisher-depth', '1000'],
+                 ['--quick', '--publisher-depth', '1000'],
+                 ['--topics', '3', '6', '--duration', '300', '--publisher-depth', '1000']),
     'crash_loss': ('crash_loss.py', ['--trials', '10'], ['--quick'], None),
     'estop': ('estop.py', ['--trials', '500'], ['--quick'], None),
     'offline': ('offline.py', ['--minutes', '60'], ['--quick'], None),

@@ -42,7 +42,7 @@ class DomainLease:
     explicitly requested id is used as given, without a lock."""
 
     def __init__(self, wanted: int | None = None) -> None:
-        self._fh = None
+        self._fh: TextIO | None = None
         if wanted is not None:
             # An explicit id is the operator's (or a test's, which holds the lock itself).
             self.domain_id = int(wanted)
@@ -59,7 +59,7 @@ class DomainLease:
                 fh.close()
                 continue
             self.domain_id = int(candidate)
-            self._fh: TextIO | None = fh
+            self._fh = fh
             return
         if wanted is not None:
             raise RuntimeError(f'ROS domain id {wanted} is in use by another session or test '
@@ -165,6 +165,7 @@ class ProcessGroup:
             popen = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL,
                                      env=node_env(self.domain_id, self.session, extra_env),
+                                     cwd=str(self.log_dir),  # stray files (MUJOCO_LOG.TXT)
                                      start_new_session=True)
         proc = NodeProcess(spec, popen, log_path, cmd)
         self.processes.append(proc)

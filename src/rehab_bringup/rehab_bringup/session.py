@@ -44,7 +44,7 @@ STATE_NAMES = {0: 'IDLE', 1: 'INITIALIZING', 2: 'READY', 3: 'RUNNING', 4: 'ASSIS
 STATE_READY, STATE_RUNNING, STATE_ASSISTING, STATE_ESTOP, STATE_DONE, STATE_FAULT = (
     2, 3, 4, 6, 7, 8)
 
-STARTUP_TIMEOUT = 90.0      # s: every node up, discovered and its services listed
+STARTUP_TIMEOUT = 180.0     # s: every node up, discovered and its services listed (loaded CI)
 READY_TIMEOUT = 60.0        # s: supervisor READY once the robot state flows
 CALL_TIMEOUT = 15.0         # s: one service answer
 CLOCK_STALL_TIMEOUT = 30.0  # s of wall time without the sim clock advancing
@@ -105,22 +105,6 @@ class Progress:
 # ------------------------------------------------------------------------------------------
 # Helpers
 # ------------------------------------------------------------------------------------------
-
-def flatten_metrics(data: Any, prefix: str = '', out: dict[str, float] | None = None
-                    ) -> dict[str, float]:
-    """Nested summary JSON -> ``{'a.b': number}`` (numeric leaves only; bools as 0/1)."""
-    out = {} if out is None else out
-    if isinstance(data, Mapping):
-        for k, v in data.items():
-            if str(k).startswith('_'):
-                continue
-            flatten_metrics(v, f'{prefix}.{k}' if prefix else str(k), out)
-    elif isinstance(data, bool):
-        out[prefix] = float(data)
-    elif isinstance(data, (int, float)):
-        out[prefix] = float(data)
-    return out
-
 
 def _jsonable(value: Any) -> Any:
     if isinstance(value, float):

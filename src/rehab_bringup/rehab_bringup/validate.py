@@ -111,8 +111,9 @@ def validate_node_params(protocol: Protocol) -> None:
         modes: dict[str, Any] = {}
         flatten_params('', trial_cfg['controller'].get('modes') or {}, modes)
         sections['modes'] = ('controller.modes', modes, ())
-        for role, plain in (('supervisor', SUPERVISOR_PLAIN), ('metrics', METRICS_PLAIN),
-                            ('sim', ())):
+        plain_of: dict[str, tuple[str, ...]] = {
+            'supervisor': SUPERVISOR_PLAIN, 'metrics': METRICS_PLAIN, 'sim': ()}
+        for role, plain in plain_of.items():
             vals: dict[str, Any] = {}
             flatten_params('', trial_cfg.get(role) or {}, vals)
             sections[role] = (role, vals, plain)

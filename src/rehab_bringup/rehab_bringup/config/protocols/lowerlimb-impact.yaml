@@ -26,8 +26,8 @@ sim:
   # 20 N*m limit; short enough that no joint exceeds the supervisor's velocity limits
   # (1.1 x 3 / 4 / 5 rad/s), which would rightly e-stop the robot.
   disturbance:
-    - {type: impulse, joint: hip, magnitude: 60.0, start: 4.0, duration: 0.02}
-    - {type: impulse, joint: knee, magnitude: 30.0, start: 4.0, duration: 0.02}
+    - {type: impulse, joint: hip, magnitude: 60.0, start: 6.0, duration: 0.02}
+    - {type: impulse, joint: knee, magnitude: 30.0, start: 6.0, duration: 0.02}
 trials:
   duration: 10.0
   settle: 0.0
@@ -49,14 +49,14 @@ expect:
   - check: effort_max.knee >= 0.95 * 20
     for_each: level
     why: the impact drives the knee to its 20 N*m torque limit
-  - check: final_error.hip < 0.02
+  - check: final_error.hip within 0.01 of segment1.error_rms.hip
     for_each: level
-    why: the hip returns to its posture after the impact
-  - check: final_error.knee < 0.02
+    why: the hip returns to the posture it held before the impact (segment 1, 2-4 s)
+  - check: final_error.knee within 0.01 of segment1.error_rms.knee
     for_each: level
-    why: the knee returns to its posture after the impact
-  - check: final_error.ankle < 0.02
+    why: the knee returns to the posture it held before the impact (segment 1, 2-4 s)
+  - check: final_error.ankle within 0.01 of segment1.error_rms.ankle
     for_each: level
-    why: the ankle returns to its posture after the impact
+    why: the ankle returns to the posture it held before the impact (segment 1, 2-4 s)
 short:
   trials.duration: 10.0
