@@ -156,6 +156,6 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
                                                                strict=True))
     sup.publish(SessionState(state=SessionState.STATE_READY))
     loop.wait(lambda s: not s.status & ESTOP, 'e-stop released')
-    res = ros.call(Trigger, 'reset')
+    res = ros.call(Trigger, 'sim/reset')
     assert res.success
     assert proc.stop() == 0

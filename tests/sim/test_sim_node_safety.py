@@ -165,7 +165,7 @@ def test_reset_and_set_patient_services(graph: Graph, ros: RosClient) -> None:
         profile='healthy', seed=3, overrides_yaml='strength: 0.5'))
     assert res.success, res.message
     n0 = len(answer.states)
-    res = ros.call(Trigger, 'reset')
+    res = ros.call(Trigger, 'sim/reset')
     assert res.success
     ros.spin_until(lambda: any(s.tick == 0 for s in answer.states[n0:]), timeouts.MESSAGE,
                    'tick 0 after reset')

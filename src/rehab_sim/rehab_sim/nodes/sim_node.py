@@ -194,7 +194,8 @@ class SimNode(Node):
                                  contract.status_qos())
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())
-        self.create_service(Trigger, 'reset', self._on_reset)
+        # 'sim/reset', not 'reset': the supervisor owns the station's 'reset' (e-stop reset).
+        self.create_service(Trigger, 'sim/reset', self._on_reset)
         self.create_service(SetPatient, 'set_patient', self._on_set_patient)
 
         self._answered_tick = -1       # tick of the last command received (any verdict)
