@@ -17,7 +17,7 @@ test: setup
 	@$(PY) tools/run_tests.py $(PYTEST_ARGS)
 
 demo: setup
-	@$(VENV)/bin/rehab-session elbow-follow --patient moderate
+	@$(VENV)/bin/rehab-session elbow-follow
 
 bench: setup
 	@$(PY) bench/run.py

@@ -20,5 +20,5 @@ RUN . /opt/ros/jazzy/setup.sh && colcon build --event-handlers console_direct-
 COPY docker/entrypoint.sh /entrypoint.sh
 RUN chmod +x /entrypoint.sh
 ENTRYPOINT ["/entrypoint.sh"]
-# Default: the README's demo session (elbow-follow, moderate virtual patient).
-CMD ["ros2", "run", "rehab_bringup", "rehab-session", "elbow-follow", "--patient", "moderate"]
+# Default: the README demo session (elbow-follow: a following vs a relaxed virtual subject).
+CMD ["ros2", "run", "rehab_bringup", "rehab-session", "elbow-follow"]

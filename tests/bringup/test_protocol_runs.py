@@ -30,7 +30,10 @@ KNOWN = {
 
 
 def _params(names: list[str]) -> list:  # noqa: ANN001
-    return [pytest.param(n, marks=pytest.mark.xfail(reason=KNOWN[n], strict=False))
+    # Known failures stay out of CI (slow) and are strict: the day one passes, the xfail
+    # itself fails and tells us to move it back into CI.
+    return [pytest.param(n, marks=[pytest.mark.slow,
+                                   pytest.mark.xfail(reason=KNOWN[n], strict=True)])
             if n in KNOWN else n for n in names]
 
 
