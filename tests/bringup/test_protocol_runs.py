@@ -29,6 +29,17 @@ KNOWN = {
 }
 
 
+#: Short variants CI runs (one or more per seed, the quickest); every other short variant
+#: is marked slow and runs on demand with `pytest -m slow tests/bringup`, so that the whole
+#: CI stays well inside 30 minutes on a 2-core machine.
+CI_SHORT = {'elbow-impedance', 'rehabroby-dob', 'arm-reaching', 'lowerlimb-impact'}
+
+
+def _short_params(names: list[str]) -> list:  # noqa: ANN001
+    return [p if (isinstance(p, str) and p in CI_SHORT) or not isinstance(p, str)
+            else pytest.param(p, marks=pytest.mark.slow) for p in _params(names)]
+
+
 def _params(names: list[str]) -> list:  # noqa: ANN001
     # Known failures stay out of CI (slow) and are strict: the day one passes, the xfail
     # itself fails and tells us to move it back into CI.
@@ -49,7 +60,7 @@ def _check(run, protocol: str) -> None:  # noqa: ANN001
 
 
 @pytest.mark.graph
-@pytest.mark.parametrize('protocol', _params(list_protocols()))
+@pytest.mark.parametrize('protocol', _short_params(list_protocols()))
 def test_short_protocol_runs_and_holds(protocol: str, tmp_path: Path, domain: int) -> None:
     run = run_session([protocol, '--short', '--quiet'], tmp_path, domain, SHORT_TIMEOUT)
     _check(run, protocol)
