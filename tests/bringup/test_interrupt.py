@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -49,7 +50,9 @@ def test_ctrl_c_mid_trial_leaves_no_process_and_a_readable_bag(tmp_path: Path,
                 break
             if '-> ' in line and folder is None:
                 folder = Path(line.rsplit('-> ', 1)[1].strip())
-            if 'trial 1/2' in line and 'sim ' in line and ' 0.0/' not in line:
+            # Well under way: at least 1 s of sim time (>= 1000 robot_state ticks) recorded.
+            sim = re.search(r'sim\s+([0-9.]+)/', line)
+            if 'trial 1/2' in line and sim and float(sim.group(1)) >= 1.0:
                 break
         assert folder is not None and folder.is_dir()
         assert session_processes(str(folder)), 'no node processes found while running'

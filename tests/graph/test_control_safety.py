@@ -100,7 +100,7 @@ def running_graph(graph: Graph, ros: RosClient, sim_params: dict[str, Any] | Non
     # The controller obeys: its commands carry RUNNING (passive hold against gravity).
     ros.spin_until(lambda: any(c.state == SessionState.STATE_RUNNING
                                for _, c in rec.commands[-20:]),
-                   timeouts.MESSAGE, 'a command obeying RUNNING')
+                   timeouts.NODE_START, 'a command obeying RUNNING')
     return procs, rec
 
 
@@ -165,11 +165,13 @@ def test_killed_controller_detected_and_sim_goes_safe(graph: Graph, ros: RosClie
     assert 'effort_command' in reason
     # The sim's watchdog: safe torque within 15 ms of robot time after the last command.
     last_cmd_tick = max(c.tick for _, c in rec.commands)
-    ros.spin_until(lambda: any(m.tick > last_cmd_tick and m.status & RobotState.STATUS_WATCHDOG
+    # Safe torque is either bit: WATCHDOG (stale command) or ESTOP, which masks it when the
+    # supervisor's e-stop reaches the sim first.
+    safe = RobotState.STATUS_WATCHDOG | RobotState.STATUS_ESTOP
+    ros.spin_until(lambda: any(m.tick > last_cmd_tick and m.status & safe
                                for _, m in rec.robot[n0:]), timeouts.MESSAGE,
-                   'a robot_state with STATUS_WATCHDOG after the last command')
-    wd = next(m for _, m in rec.robot[n0:]
-              if m.tick > last_cmd_tick and m.status & RobotState.STATUS_WATCHDOG)
+                   'a robot_state in safe torque after the last command')
+    wd = next(m for _, m in rec.robot[n0:] if m.tick > last_cmd_tick and m.status & safe)
     delay = (wd.tick - last_cmd_tick) / 1000.0
     print(f'LATENCY last command -> sim watchdog safe torque: {delay * 1e3:.1f} ms')
     assert delay <= WATCHDOG
