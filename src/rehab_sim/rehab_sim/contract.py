@@ -54,17 +54,6 @@ def control_qos(depth: int = 1000) -> QoSProfile:
     )
 
 
-def answer_qos() -> QoSProfile:
-    """QoS of the subscriptions that answer every tick (controller and trajectory on robot_state).
-
-    Same as :func:`control_qos` but with a reader history of 1: a reader starved of CPU then
-    answers the newest state instead of working through a backlog of stale ones (measured:
-    with the deep history a starved controller answered states up to 1 s old). Lock-step
-    loses nothing by it, since the sim has at most one state outstanding.
-    """
-    return control_qos(depth=1)
-
-
 def latched_qos() -> QoSProfile:
     """QoS of state that late joiners must see at once (supervisor/state, session metadata)."""
     return QoSProfile(

@@ -274,7 +274,12 @@ def spin(executor: Any) -> None:
     """
     install_stop_handlers()
     while rclpy.ok(context=executor.context) and not stop_requested():
-        executor.spin_once(timeout_sec=0.1)
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except RuntimeError as exc:
+            # The wheels' EventsExecutor occasionally fails to convert one callback's
+            # argument (pybind); losing that callback beats losing the node.
+            print(f'executor error ignored (one callback lost): {exc}', file=sys.stderr)
 
 
 def run_node(factory: Callable[[], Node], args: list[str] | None = None,

@@ -258,8 +258,7 @@ class TrajectoryNode(Node):
         qos = contract.control_qos()
         self.pub = self.create_publisher(Target, contract.TARGET, qos)
         self.notes_pub = self.create_publisher(NoteArray, contract.NOTES, contract.status_qos())
-        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
-                                 contract.answer_qos())
+        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state, qos)
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())
         for name, cb in (('start', self._srv_start), ('pause', self._srv_pause),

@@ -362,8 +362,22 @@ class SimNode(Node):
             remaining = deadline_ns - time.monotonic_ns()
             if remaining <= 0:
                 return False
-            executor.spin_once(timeout_sec=min(remaining, 50_000_000) / 1e9)
+            self._spin_once(executor, min(remaining, 50_000_000) / 1e9)
         return True
+
+    def _spin_once(self, executor: Any, timeout_s: float) -> None:
+        """One executor slice; an executor error on one callback never stops the driver loop.
+
+        The Jazzy wheels' EventsExecutor occasionally fails to convert a callback argument
+        (pybind RuntimeError, seen in CI on an idle machine). That loses one callback, which
+        the watchdog and the lock-step wait already cover; dying would lose the robot.
+        """
+        try:
+            executor.spin_once(timeout_sec=timeout_s)
+        except RuntimeError as exc:
+            self.executor_errors = getattr(self, 'executor_errors', 0) + 1
+            self.get_logger().error(
+                f'executor error #{self.executor_errors} ignored (one callback lost): {exc}')
 
     def _pace(self, executor: Any, deadline_ns: int) -> None:
         """Process callbacks until the wall-clock deadline, then spin on monotonic_ns."""
@@ -373,7 +387,7 @@ class SimNode(Node):
             if remaining <= 0 or self._reset_pending:
                 return
             if remaining > guard:
-                executor.spin_once(timeout_sec=(remaining - guard) / 1e9)
+                self._spin_once(executor, (remaining - guard) / 1e9)
             else:
                 while time.monotonic_ns() < deadline_ns:
                     pass
