@@ -155,7 +155,7 @@ def test_limit_violation_latches_estop(graph: Graph, ros: RosClient) -> None:
 # Known bug, kept out of CI until fixed: the ESTOP half passes (~200 ms), but on most runs
 # the first safe-torque robot_state after the dead controller's last command comes ~2 s
 # later instead of within the 12 ms watchdog (tests/sim/test_sim_node_safety.py's watchdog
-# test, without a controller, passes). Run with `pytest -m slow tests/graph/test_control_safety.py`.
+# test, without a controller, passes). On demand: pytest -m slow (this file).
 @pytest.mark.slow
 def test_killed_controller_detected_and_sim_goes_safe(graph: Graph, ros: RosClient) -> None:
     procs, rec = running_graph(graph, ros, {'watchdog_timeout': 0.012})
