@@ -61,23 +61,38 @@ def test_live_metrics_equal_offline(graph: Graph, ros: RosClient) -> None:
     for topic in pubs:
         ros.wait_for_subscriber(topic)
     ros.wait_for_publisher(contract.NOTE_RESULT)
-    stream = _stream()
-    for topic, msg in stream:
-        pubs[topic].publish(msg)
-    n_states = sum(1 for topic, _ in stream if topic == contract.ROBOT_STATE)
 
     def summary() -> dict:
         reply = ros.call(Summary, 'summary')
         assert reply.success, reply.message
         return json.loads(reply.json)
 
+    stream = _stream()
+    # The note chart goes first and is waited for, as the trajectory node's latched chart
+    # is in a live session; the burst that follows covers 4.5 s of stamps in a few
+    # milliseconds, and a chart that arrived after 0.5 s of them would (rightly) be late.
+    pubs[contract.NOTES].publish(next(msg for topic, msg in stream if topic == contract.NOTES))
+    ros.spin_until(lambda: summary()['input']['received'].get('notes', 0) == 1,
+                   timeouts.MESSAGE, 'the metrics node to receive the note chart')
+    for topic, msg in stream:
+        if topic != contract.NOTES:
+            pubs[topic].publish(msg)
+    # Every topic must be in before the summary is compared: a summary taken when the last
+    # states are in but their targets are not would (rightly) score them differently.
+    expected_counts = {key: sum(1 for topic, _ in stream if topic == name)
+                       for key, name in (('robot_state', contract.ROBOT_STATE),
+                                         ('target', contract.TARGET),
+                                         ('notes', contract.NOTES))}
+
     live: dict = {}
 
     def all_received() -> bool:
         live.update(summary())
-        return live['input']['received'].get('robot_state', 0) == n_states
+        received = live['input']['received']
+        return all(received.get(key, 0) == n for key, n in expected_counts.items())
 
-    ros.spin_until(all_received, timeouts.NODE_START, 'the metrics node to receive every state')
+    ros.spin_until(all_received, timeouts.NODE_START, 'the metrics node to receive every message')
+    assert live['input']['late'] == 0, live['input']
     offline = SessionAnalyzer()
     offline.feed_all((topic, 0.0, msg) for topic, msg in stream)
     expected = offline.summary()
