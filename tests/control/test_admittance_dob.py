@@ -120,3 +120,47 @@ def test_gains_come_from_pole_placement_and_output_is_k_tr_times_current() -> No
     assert ctl.kd[0] == pytest.approx(5.0435, rel=1e-3)
     out = ctl.step(control_input(0.0, 0.0, 0.0, ([0.1], [0.0], [0.0])), TS)
     assert out.effort[0] == pytest.approx(K_TR * out.parameters['i_r'])
+
+
+def _resistive_run(push: float, seconds: float) -> tuple[np.ndarray, list[float]]:
+    """Closed loop in resistive mode: the subject pushes with ``push`` N*m on the plant (the
+    force sensor measures it) while the target moves away; returns the state and the
+    reference history."""
+    ctl = AdmittanceDobController(AdmittanceDobConfig(), 1)
+    ctl.set_resistive(True)
+    traj = MinimumJerk(0.0, -math.pi / 2.0, seconds)   # the target goes the other way
+    x = np.zeros(2)
+    refs = []
+    for k in range(int(seconds / TS)):
+        t = k * TS
+        out = ctl.step(control_input(t, x[0], x[1], traj.sample(t), push), TS)
+        refs.append(float(out.reference[0]))
+        x = _plant_step(x, out.parameters['i_r'], t, lambda ti, q: -push)
+    return x, refs
+
+
+def test_resistive_mode_moves_only_as_the_subject_pushes_against_the_admittance() -> None:
+    """Seed 002 RAT: the robot follows the pure admittance response to the subject's torque,
+    q_r' -> tau / B_d = 0.6 / 3 rad/s (elbow M_d 4, B_d 3), and ignores the target."""
+    x, refs = _resistive_run(0.6, 15.0)
+    assert refs[0] == pytest.approx(0.0, abs=1e-6)
+    assert (refs[-1] - refs[-501]) / (500 * TS) == pytest.approx(0.2, rel=2e-3)
+    assert x[1] == pytest.approx(0.2, rel=0.02)   # the inner loop tracks it
+    # pure mass-damper response q_a(t) = tau/B (t - tau_m (1 - exp(-t / tau_m))), tau_m = M/B
+    t_end, tau_m = 15.0, 4.0 / 3.0
+    analytic = 0.6 / 3.0 * (t_end - tau_m * (1.0 - math.exp(-t_end / tau_m)))
+    assert refs[-1] == pytest.approx(analytic, rel=2e-3)
+    still, _ = _resistive_run(0.0, 3.0)
+    assert abs(still[0]) < 1e-3   # without a push the robot holds, whatever the target does
+
+
+def test_resistive_switch_keeps_the_reference_and_leaving_returns_to_the_target() -> None:
+    ctl = AdmittanceDobController(AdmittanceDobConfig(), 1)
+    out = ctl.step(control_input(0.0, 0.3, 0.0, ([0.3], [0.0], [0.0]), 0.5), TS)
+    before = float(out.reference[0])
+    ctl.set_resistive(True)
+    out = ctl.step(control_input(TS, 0.3, 0.0, ([0.8], [0.0], [0.0]), 0.5), TS)
+    assert float(out.reference[0]) == pytest.approx(before, abs=1e-5)  # no step, target ignored
+    ctl.set_resistive(False)
+    out = ctl.step(control_input(2 * TS, 0.3, 0.0, ([0.8], [0.0], [0.0]), 0.0), TS)
+    assert float(out.reference[0]) == pytest.approx(0.8)   # position control on the target

@@ -16,6 +16,13 @@ Seed 002 section 3.4.1 (SPEC 2.2), per joint:
   (eqs. 3.24-3.30), propagated with the current actually commanded (after the current
   limit) so a saturated command does not corrupt the estimate.
 
+Resistive mode (seed 002 RAT, :meth:`AdmittanceDobController.set_resistive`): the reference
+is the pure admittance response ``q_r = q_anchor + q_a`` - the robot moves only as far as
+the subject pushes it against M_d, B_d, K_d; the target is ignored (the supervisor still
+checks the deviation from it and switches to position control, the seed's assistance).
+Entering, the anchor is chosen so the reference position is continuous; leaving, q_a is
+cleared and the reference returns to the target (the caller blends the effort step).
+
 Output torque = K_tr i_r (N*m), clipped at ``effort_limit``; the current i_r (A), d_hat and
 the gains are reported in ``parameters``. ``assistance`` is the torque of the feedback
 terms ``K_tr (k_p (q_r - q) + k_d (q_r' - q'))``.
@@ -128,6 +135,22 @@ class AdmittanceDobController(Controller[AdmittanceDobConfig]):
         self.u_prev = np.zeros(n)
         self.kalman.reset()
         self._started = False
+        self.resistive = False
+        self._anchor: np.ndarray | None = None
+        self._q_r_prev: np.ndarray | None = None
+
+    def set_resistive(self, on: bool) -> None:
+        """Track the pure admittance response (True) or target + admittance (False)."""
+        if on == self.resistive:
+            return
+        self.resistive = on
+        if on:
+            # keep the reference position where it is: q_anchor + q_a = previous q_r
+            self._anchor = None if self._q_r_prev is None else self._q_r_prev - self.q_a
+        else:
+            self._anchor = None
+            self.q_a = np.zeros(self.n)
+            self.q_a_dot = np.zeros(self.n)
 
     def step(self, inp: ControlInput, dt: float) -> ControlOutput:
         self._check_input(inp, dt)
@@ -138,9 +161,17 @@ class AdmittanceDobController(Controller[AdmittanceDobConfig]):
             self.q_a = self.q_a + dt * self.q_a_dot
         else:
             q_a_dd = np.zeros(self.n)
-        q_r = inp.target_position + self.q_a
-        q_r_dot = inp.target_velocity + self.q_a_dot
-        q_r_dd = inp.target_acceleration + q_a_dd
+        if self.resistive:
+            if self._anchor is None:   # resistive from the first step: start where it is
+                self._anchor = np.asarray(inp.position, dtype=float) - self.q_a
+            q_r = self._anchor + self.q_a
+            q_r_dot = self.q_a_dot.copy()
+            q_r_dd = q_a_dd
+        else:
+            q_r = inp.target_position + self.q_a
+            q_r_dot = inp.target_velocity + self.q_a_dot
+            q_r_dd = inp.target_acceleration + q_a_dd
+        self._q_r_prev = q_r
         if not self._started:
             self.kalman.reset(np.column_stack([inp.position, inp.velocity, np.zeros(self.n)]))
             self._started = True

@@ -12,8 +12,9 @@ RUNNING + PASSIVE       seed controller + PD position loop at full weight (seed 
                         the robot moves the passive limb, "stiff assistance")
 RUNNING + ACTIVE_ASSIST the seed controller as configured (it assists as needed itself)
 RUNNING + RESISTIVE     seed controller + viscous resistance ``-B_res q'``
-                        (admittance_dob additionally resists through its own admittance
-                        filter M_d, B_d, K_d - the seed's resistive-assisted mode)
+                        (admittance_dob switches to its pure admittance reference: the
+                        robot moves only as the subject pushes against M_d, B_d, K_d -
+                        the seed's resistive-assisted mode; see :func:`select_reference`)
 ASSISTING               seed controller + PD position loop weighted by the blend ``w``
                         ramping 0 -> 1 over ``blend_time`` (and 1 -> 0 when it ends)
 ======================  =====================================================================
@@ -26,7 +27,9 @@ than what the continuous parts change in one tick.
 
 Adapters (the core controllers have no "applied effort" input): :func:`notify_applied`
 tells admittance_dob's Kalman disturbance estimator the effort actually applied (otherwise
-it would estimate the added PD assistance as a disturbance and cancel it), and
+it would estimate the added PD assistance as a disturbance and cancel it),
+:func:`select_reference` puts admittance_dob in its resistive (pure admittance) reference in
+RESIST and back on the target otherwise, and
 :func:`prepare_resume` re-initialises that estimator at the measured state when the
 controller is stepped again after ticks in which it was not.
 """
@@ -53,6 +56,7 @@ __all__ = [
     'default_pd_gains',
     'notify_applied',
     'prepare_resume',
+    'select_reference',
 ]
 
 INF = math.inf
@@ -269,3 +273,15 @@ def prepare_resume(controller: Any) -> None:
     if getattr(controller, 'name', '') == 'admittance_dob':
         controller.u_prev = np.zeros(controller.n)
         controller._started = False  # noqa: SLF001 - adapter, see docstring
+
+
+def select_reference(controller: Any, action: Action) -> None:
+    """Give admittance_dob the reference of the composition (adapter).
+
+    RESIST: the pure admittance response (seed 002 resistive-assisted mode: the subject
+    drives the robot through M_d, B_d); every other composition: the target + admittance
+    offset, which includes the seed's position-control assistance (ASSISTING).
+    """
+    setter = getattr(controller, 'set_resistive', None)
+    if callable(setter):
+        setter(action is Action.RESIST)

@@ -30,7 +30,14 @@ from std_srvs.srv import Trigger
 
 from rehab_control import convert
 from rehab_control.core.base import Controller
-from rehab_control.core.modes import ModeConfig, ModePolicy, notify_applied, prepare_resume
+from rehab_control.core.modes import (
+    ModeConfig,
+    ModePolicy,
+    action_for,
+    notify_applied,
+    prepare_resume,
+    select_reference,
+)
 from rehab_control.core.registry import CONTROLLERS
 from rehab_control.core.supervisor import Mode, State
 from rehab_control.errors import ConfigError
@@ -333,6 +340,7 @@ class ControllerNode(Node):
         def step() -> Any:
             if not self.policy.controller_was_stepped:
                 prepare_resume(controller)
+            select_reference(controller, action_for(state, self.sup_mode))
             t0 = time.perf_counter()
             out = controller.step(inp, dt)
             self.compute_time = time.perf_counter() - t0
