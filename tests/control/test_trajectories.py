@@ -9,6 +9,7 @@ import pytest
 
 from rehab_control.core.trajectories import (
     Hold,
+    LeadIn,
     MinimumJerk,
     PointToPoint,
     Sinusoid,
@@ -127,3 +128,26 @@ def test_hold() -> None:
     assert h.duration == math.inf and isinstance(h, Trajectory)
     np.testing.assert_allclose(h.sample(123.0)[0], [0.703, 0.097, 0.0])
     assert isinstance(PointToPoint([[0.0], [1.0]], 1.0), Trajectory)
+
+
+def test_lead_in_approaches_the_path_start_smoothly_then_runs_the_path() -> None:
+    """A taught path started away from its first point: no jump, min-jerk approach, then
+    the path shifted by the lead-in time, the approach being segment 0."""
+    path = Waypoints([[0.1, 0.3, 0.0], [0.6, 0.3, 0.0]], 0.1342, end_pause=1.0, cycles=2.0)
+    rest = np.array([0.0, 1.607, 0.785])
+    gen = LeadIn(rest, path, 2.0)
+    assert np.allclose(gen.sample(0.0)[0], rest)
+    assert np.allclose(gen.sample(0.0)[1], 0.0)
+    assert np.allclose(gen.sample(1.0)[0], 0.5 * (rest + path.sample(0.0)[0]))   # symmetric
+    # min-jerk peak speed 1.875 x distance / T at the middle
+    assert np.allclose(gen.sample(1.0)[1], 1.875 * (path.sample(0.0)[0] - rest) / 2.0)
+    for t in (2.0, 3.7, 12.0):
+        for a, b in zip(gen.sample(t), path.sample(t - 2.0), strict=True):
+            assert np.allclose(a, b)
+    assert gen.duration == pytest.approx(2.0 + 2.0 * path.period)
+    times = (0.0, 1.99, 2.0, 2.0 + path.period + 0.1)
+    assert [gen.segment_index(t) for t in times] == [0, 0, 1, 2]
+    with pytest.raises(TrajectoryError, match='lead-in time'):
+        LeadIn(rest, path, 0.0)
+    with pytest.raises(TrajectoryError, match='coordinates'):
+        LeadIn([0.0, 0.0], path, 1.0)

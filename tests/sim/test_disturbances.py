@@ -70,3 +70,23 @@ def test_held_disturbance_from_the_topic_reaches_the_physics() -> None:
     ds = DisturbanceSet(2)
     with pytest.raises(DisturbanceError):
         ds.hold(np.array([1.0]))
+
+
+def test_session_clock_holds_the_schedule_until_its_origin() -> None:
+    """On the session clock, start is measured from the origin (the exercise start), not
+    from the simulator's tick 0; a reset waits for a new origin; held efforts always act."""
+    ds = DisturbanceSet(3, parse_disturbances(
+        [{'type': 'ramp_hold_ramp', 'joint': 'ankle', 'max': 10.0, 'start': 2.0,
+          'ramp': 1.0, 'hold': 4.0}], ['hip', 'knee', 'ankle'], (1.0, 1.0, 1.0)))
+    v = np.zeros(3)
+    assert ds.effort(4.0, v)[2] == 10.0          # sim clock: from tick 0
+    ds.wait_for_origin()
+    ds.hold(np.array([0.5, 0.0, 0.0]))
+    assert ds.effort(4.0, v).tolist() == [0.5, 0.0, 0.0]   # waiting: only the held effort
+    ds.set_origin(1.7)
+    assert ds.effort(1.7 + 2.5, v)[2] == pytest.approx(5.0)   # half-way up the ramp
+    assert ds.effort(1.7 + 1.9, v)[2] == 0.0
+    ds.clear()
+    assert ds.origin is None and ds.effort(10.0, v).tolist() == [0.0, 0.0, 0.0]
+    with pytest.raises(DisturbanceError, match='finite'):
+        ds.set_origin(float('nan'))

@@ -14,6 +14,8 @@ Generators:
 * :class:`Waypoints` - seed 004 taught paths: linear at constant speed, back-and-forth or
   closed cycle, end pauses, optional corner smoothing (a moving-average blend).
 * :class:`Hold` - a constant position.
+* :class:`LeadIn` - a minimum-jerk approach from where the robot is to another generator's
+  start, then that generator (so a taught path never starts with a jump in the target).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ from rehab_control.errors import TrajectoryError
 
 __all__ = [
     'Hold',
+    'LeadIn',
     'MinimumJerk',
     'PointToPoint',
     'Sample',
@@ -411,3 +414,38 @@ class Waypoints:
         p_now, v_now = self._linear(t)
         p_then, v_then = self._linear(t - w)
         return pos, (p_now - p_then) / w, (v_now - v_then) / w
+
+
+class LeadIn:
+    """Approach ``path``'s start from ``start`` by a minimum-jerk move, then run ``path``.
+
+    ``sample(t)`` is the move for ``0 <= t < lead_time`` and ``path.sample(t - lead_time)``
+    after it. ``segment_index`` is 0 during the approach and the path's own index + 1 after
+    it, so the approach is a segment of its own (metrics that cut cycles at segment changes
+    see it as a short extra cycle, not as part of the first repetition).
+    """
+
+    def __init__(self, start: FloatArray | Sequence[float], path: Trajectory,
+                 lead_time: float) -> None:
+        if not lead_time > 0.0:
+            raise TrajectoryError(f'lead-in time must be > 0 s, got {lead_time}')
+        first = path.sample(0.0)[0]
+        x0 = _vec(start, 'start')
+        if x0.size != path.n:
+            raise TrajectoryError(f'lead-in start has {x0.size} coordinates, the path {path.n}')
+        self.approach = MinimumJerk(x0, first, lead_time)
+        self.path = path
+        self.lead_time = float(lead_time)
+        self.n = path.n
+        self.duration = self.lead_time + float(path.duration)
+
+    def segment_index(self, t: float) -> int:
+        if t < self.lead_time:
+            return 0
+        inner = getattr(self.path, 'segment_index', None)
+        return 1 + (int(inner(t - self.lead_time)) if callable(inner) else 0)
+
+    def sample(self, t: float) -> Sample:
+        if t < self.lead_time:
+            return self.approach.sample(t)
+        return self.path.sample(t - self.lead_time)

@@ -56,6 +56,10 @@ class TrajectoryConfig:
     kind: str = _p('sinusoid', 'generator: ' + '|'.join(KINDS))
     space: str = _p('joint', 'joint | task (task coordinates of the robot)')
     start_from_current: bool = _p(True, 'start joint-space generators at the current position')
+    lead_in_time: float = _p(2.0, 'waypoints: minimum-jerk approach from the current position '
+                             'to the first way-point when they differ by over 1 mrad | mm '
+                             '(with start_from_current; segment 0)',
+                             's', (1e-3, 1e3))
     trial: int = _p(0, 'trial index reported in Target.trial', '', (0, 1_000_000))
     # sinusoid (seed 000 eq. 5, erratum E1)
     amplitude: tuple[float, ...] = _p((2.09,), 'sinusoid theta_ach per coordinate',
@@ -167,8 +171,11 @@ def build_generator(cfg: TrajectoryConfig, n: int, current: np.ndarray,
             pts = _points(cfg.points, n, 'points')
         if pts.shape[1] != n:
             raise TrajectoryError(f'way-points have {pts.shape[1]} coordinates, robot {n}')
-        return tr.Waypoints(pts, cfg.speed, cfg.waypoint_mode, cfg.end_pause, cfg.cycles,
+        path = tr.Waypoints(pts, cfg.speed, cfg.waypoint_mode, cfg.end_pause, cfg.cycles,
                             cfg.smoothing)
+        if cfg.start_from_current and not np.allclose(current, pts[0], rtol=0.0, atol=1e-3):
+            return tr.LeadIn(current, path, cfg.lead_in_time)
+        return path
     if k == 'notes':
         if n != 2:
             raise TrajectoryError(f'kind notes drives the two FINGER coordinates, robot has {n}')

@@ -22,6 +22,12 @@ Kinds (``type`` in a spec entry; times in s, efforts in the joint's units):
   paper: C = 1 N*s/m, removed at 40 s).
 * ``constant``: ``effort`` from ``start`` to ``end``.
 
+Clock. By default the schedule runs on the sim time. :meth:`DisturbanceSet.wait_for_origin`
+makes it wait instead: no scheduled effort until :meth:`DisturbanceSet.set_origin` names
+the sim time that is schedule time 0 (the simulator node does so when the supervisor first
+reports RUNNING, so ``start`` is measured from the start of the exercise, not from the
+idle ticks before it). Held efforts do not depend on the clock.
+
 A spec is a list of mappings, e.g. (YAML)::
 
     - {type: ramp_hold_ramp, joint: ankle, max: 10.0, start: 1.0, ramp: 1.0, hold: 1.0}
@@ -221,6 +227,20 @@ class DisturbanceSet:
             if not 0 <= d.joint < self.n_joints:
                 raise DisturbanceError(f'disturbance joint index {d.joint} out of range')
         self.held = np.zeros(self.n_joints)
+        self.origin: float | None = 0.0
+        self.session_clock = False
+
+    def wait_for_origin(self) -> None:
+        """Hold the schedule (zero scheduled effort) until :meth:`set_origin`; a
+        :meth:`clear` (simulator reset) holds it again."""
+        self.session_clock = True
+        self.origin = None
+
+    def set_origin(self, t: float) -> None:
+        """Sim time ``t`` (s) becomes schedule time 0."""
+        if not math.isfinite(t):
+            raise DisturbanceError(f'disturbance origin must be finite, got {t}')
+        self.origin = float(t)
 
     def hold(self, effort: FloatArray) -> None:
         """Replace the held additive effort (N*m | N per joint)."""
@@ -231,11 +251,17 @@ class DisturbanceSet:
         self.held = e.copy()
 
     def clear(self) -> None:
+        """Drop the held effort; on the session clock, wait for a new origin."""
         self.held = np.zeros(self.n_joints)
+        if self.session_clock:
+            self.origin = None
 
     def effort(self, t: float, velocity: FloatArray) -> FloatArray:
         """Total disturbance effort per joint at sim time t (s), N*m | N."""
         out = self.held.copy()
+        if self.origin is None:
+            return out
+        ts = t - self.origin
         for d in self.scheduled:
-            out[d.joint] += d.effort(t, float(velocity[d.joint]))
+            out[d.joint] += d.effort(ts, float(velocity[d.joint]))
         return out
