@@ -24,11 +24,12 @@ patient:
   seed: 600
 sim:
   # Where the leg rests with zero torque (the graph idles transparent before the start);
-  # the first way-point is then reached through the controller.
+  # the trajectory node approaches the first way-point from there by a 2 s minimum-jerk
+  # lead-in (trajectory segment 0, left out of the cycle statistics), then runs the path.
   initial_position: [0.0, 1.607, 0.785]
 metrics: {torque_source: assistance}
 trials:
-  duration: 75.6
+  duration: 78.0          # 2 s lead-in + 8 x 9.45 s + margin
   settle: 1.0
   conditions:
     - {name: marching-low, vars: {activity: marching, level: 1},
@@ -38,44 +39,46 @@ trials:
        set: {controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
     # Ankle: -0.2 -> 0.5 rad, 2 x 0.7 / 0.339 + 2 = 6.13 s per cycle.
     - {name: ankle-low, vars: {activity: ankle, level: 1},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 49.0,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 51.5,
              controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: ankle-medium, vars: {activity: ankle, level: 2},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 49.0}}
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 51.5}}
     - {name: ankle-high, vars: {activity: ankle, level: 3},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 49.0,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 51.5,
              controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
     # Knee: 0.1 -> 1.5 rad, 2 x 1.4 / 0.1248 + 2 = 24.43 s per cycle.
     - {name: knee-low, vars: {activity: knee, level: 1},
-       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 195.5,
+       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 198.0,
              controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: knee-medium, vars: {activity: knee, level: 2},
-       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 195.5}}
+       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 198.0}}
     - {name: knee-high, vars: {activity: knee, level: 3},
-       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 195.5,
+       set: {trajectory.params.points: [[0.4, 0.1, 0.0], [0.4, 1.5, 0.0]], trajectory.params.speed: 0.1248, trials.duration: 198.0,
              controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
     # Cycling (hip + knee, closed cycle, no end pause): 11.45 s per cycle.
     - {name: cycling-low, vars: {activity: cycling, level: 1},
        set: {trajectory.params.points: [[0.2, 0.4, 0.0], [0.6, 0.6, 0.0], [0.5, 1.3, 0.0], [0.1, 1.0, 0.0]],
-             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 92.0,
+             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 94.0,
              controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: cycling-medium, vars: {activity: cycling, level: 2},
        set: {trajectory.params.points: [[0.2, 0.4, 0.0], [0.6, 0.6, 0.0], [0.5, 1.3, 0.0], [0.1, 1.0, 0.0]],
-             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 92.0}}
+             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 94.0}}
     - {name: cycling-high, vars: {activity: cycling, level: 3},
        set: {trajectory.params.points: [[0.2, 0.4, 0.0], [0.6, 0.6, 0.0], [0.5, 1.3, 0.0], [0.1, 1.0, 0.0]],
-             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 92.0,
+             trajectory.params.waypoint_mode: cycle, trajectory.params.end_pause: 0.0, trajectory.params.speed: 0.2, trials.duration: 94.0,
              controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
 expect:
-  - check: position_error_rms.hip[activity=marching, level=1] > position_error_rms.hip[activity=marching, level=2] > position_error_rms.hip[activity=marching, level=3]
-    why: more assistance, less error (marching, hip)
-  - check: position_error_rms.ankle[activity=ankle, level=1] > position_error_rms.ankle[activity=ankle, level=3]
+  # Seed 004 Tables 8-9: e_rms between the reference and the mean of the 8 cycles, and the
+  # RMS assistance torque per cycle (the approach and the tail are not cycles).
+  - check: cycle_rms_ref_vs_mean.hip[activity=marching, level=1] > cycle_rms_ref_vs_mean.hip[activity=marching, level=2] > cycle_rms_ref_vs_mean.hip[activity=marching, level=3]
+    why: more assistance, less error (marching, hip; Table 8)
+  - check: cycle_rms_ref_vs_mean.ankle[activity=ankle, level=1] > cycle_rms_ref_vs_mean.ankle[activity=ankle, level=3]
     why: more assistance, less error (ankle training)
-  - check: assistance_rms.hip[activity=marching, level=1] < assistance_rms.hip[activity=marching, level=3]
-    why: the high-assistance controller supplies more torque
+  - check: cycle_torque_rms.hip[activity=marching, level=1] < cycle_torque_rms.hip[activity=marching, level=3]
+    why: the high-assistance controller supplies more torque (Table 8)
 short:
-  trajectory.params.cycles: 1.0
-  trials.duration: 9.45
+  trajectory.params.cycles: 2.0     # the cycle statistics need two cycles
+  trials.duration: 21.5
   trials.conditions:
     - {name: marching-low, vars: {activity: marching, level: 1},
        set: {controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
@@ -83,8 +86,8 @@ short:
     - {name: marching-high, vars: {activity: marching, level: 3},
        set: {controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: ankle-low, vars: {activity: ankle, level: 1},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 6.13,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 14.8,
              controller.design.exp_gains: {slope: [30.0, 30.0, 30.0], max_error: [0.07, 0.07, 0.07], max_torque: [50.0, 20.0, 10.0]}}}
     - {name: ankle-high, vars: {activity: ankle, level: 3},
-       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 6.13,
+       set: {trajectory.params.points: [[0.4, 0.5, -0.2], [0.4, 0.5, 0.5]], trajectory.params.speed: 0.339, trials.duration: 14.8,
              controller.design.exp_gains: {slope: [300.0, 300.0, 300.0], max_error: [0.03, 0.03, 0.03], max_torque: [50.0, 20.0, 10.0]}}}
