@@ -22,10 +22,6 @@ SHORT_TIMEOUT = 900.0
 KNOWN = {
     'lowerlimb-disturbance': 'controller C (S0 = 300 N*m/rad) drives the ankle to its limit '
                              'under the 10 N*m disturbance in simulation (A and B hold)',
-    'lowerlimb-activities': 'ankle training with the high-assistance controller (C) does not '
-                            'finish: the ankle saturates against its limit',
-    'rehabroby-tasks': 'in simulation RAT does not give a larger elbow error than AAT '
-                       '(1.94 vs 2.02 deg measured)',
 }
 
 
