@@ -148,7 +148,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
         except TimeoutError:
             pass                    # lost messages: the counts below say how many
         try:
-            answer_text = ros.call(Trigger, '/bench/stop', timeout=120.0).message
+            answer_text = ros.call(Trigger, '/bench/recorder/stop', timeout=120.0).message
         except TimeoutError:
             answer_text = ''        # starved of CPU: SIGINT closes the bag and logs the counts
         proc.stop(timeout=300.0)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import Metrics, SessionState
@@ -17,6 +16,7 @@ from rehab_sim import contract
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
 
+RECORDER_STOP = '/recorder/stop'
 TOPICS = (contract.ROBOT_STATE, contract.TARGET, contract.SUPERVISOR_STATE,
           contract.CONTROLLER_STATUS)
 
@@ -25,10 +25,6 @@ def _stamp_s(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
 
-# Known bug, kept out of CI until fixed: on some runs (also on an idle machine) rehab-analyze
-# finds the bag's last record running past the end of the file right after a successful
-# recorder `stop`. Run on demand with `pytest -m slow tests/graph/test_metrics_session.py`.
-@pytest.mark.slow
 def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
                                               tmp_path: Path) -> None:
     bag = tmp_path / 'session' / 'bag' / 'trial1'
@@ -77,8 +73,11 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
         return (live['time']['last'] or 0.0) >= done_at + 1.0
 
     ros.spin_until(caught_up, timeouts.SESSION, 'the metrics node to pass the session end')
-    stop = ros.call(Trigger, 'stop', Trigger.Request())
-    assert stop.success, stop.message
+    # The recorder's own stop: trajectory_node serves a Trigger `/stop` as well, and an
+    # answer from it (issue #6) came before the recorder had finished writing the bag.
+    stop = ros.call(Trigger, RECORDER_STOP, Trigger.Request())
+    assert stop.success and stop.message.startswith(f'closed {bag}:'), stop.message
+    assert ros.node.count_services(RECORDER_STOP) == 1
 
     # Equality needs the same messages on both sides: first check the recording is gap-free
     # (a failure here is a recording loss, not a metrics difference).

@@ -103,6 +103,16 @@ def test_counts_match_exactly_at_1khz(graph: Graph, ros: RosClient, tmp_path: Pa
     ros.spin_until(lambda: state_pub.get_subscription_count() > 0
                    and js_pub.get_subscription_count() > 0, timeouts.DISCOVERY,
                    'recorder subscriptions matched')
+    # Its services live under its node name (issue #6: a shared `/stop` let trajectory_node
+    # answer for it before the bag was closed).
+    services: dict[str, Any] = {}
+
+    def services_listed() -> bool:
+        services.update(ros.node.get_service_names_and_types_by_node('recorder', NS))
+        return f'{NS}/recorder/stop' in services
+    ros.spin_until(services_listed, timeouts.DISCOVERY, "the recorder's services")
+    assert f'{NS}/recorder/split' in services
+    assert all(name.startswith(f'{NS}/recorder/') for name in services), sorted(services)
 
     states = [robot_state_bytes(k) for k in range(n)]
     joints = [serialize_message(JointState(name=['elbow'], position=[0.001 * k]))
@@ -112,11 +122,11 @@ def test_counts_match_exactly_at_1khz(graph: Graph, ros: RosClient, tmp_path: Pa
 
     # Stop when the recorder has received everything (its status says so), not after a sleep.
     wait_received(ros, status, {f'{NS}/robot_state': n, f'{NS}/joint_states': n})
-    answer = ros.call(Trigger, f'{NS}/stop')
+    answer = ros.call(Trigger, f'{NS}/recorder/stop')
     assert answer.success, answer.message
     assert f'{NS}/robot_state: received {n}, written {n}, dropped 0' in answer.message
     assert f'{NS}/joint_states: received {n}, written {n}, dropped 0' in answer.message
-    again = ros.call(Trigger, f'{NS}/stop')
+    again = ros.call(Trigger, f'{NS}/recorder/stop')
     assert not again.success and 'already stopped' in again.message
     assert proc.alive()
     assert proc.stop() == 0, proc.log()
@@ -201,7 +211,7 @@ def test_split_service_starts_a_new_file(graph: Graph, ros: RosClient, tmp_path:
     topic = f'{NS}/{contract.ROBOT_STATE}'
     publish_paced([(pub, [robot_state_bytes(k) for k in range(100)])], RATE_HZ)
     wait_received(ros, status, {topic: 100})
-    answer = ros.call(Trigger, f'{NS}/split')
+    answer = ros.call(Trigger, f'{NS}/recorder/split')
     assert answer.success and 'split_bag_1.mcap' in answer.message
     publish_paced([(pub, [robot_state_bytes(k) for k in range(100, 150)])], RATE_HZ)
     wait_received(ros, status, {topic: 150})

@@ -11,10 +11,12 @@ polled every ``discovery_period`` s, so topics that appear late are picked up; a
 subscribed once it has a publisher, with a QoS matched to its publishers (reliable if all
 are, transient-local if all are, so latched ``supervisor/state`` arrives).
 
-Services (std_srvs/Trigger): ``split`` continues in the next MCAP file; ``stop`` closes the
-bag and leaves the node idle. Status: ``/diagnostics`` every ``status_period`` s with the
-per-topic received / written / dropped counts; the counts are logged when the bag closes
-(``stop``, SIGINT, SIGTERM). An existing ``output`` is refused: exit code 2.
+Services (std_srvs/Trigger), private to the node (``<node>/split``, ``<node>/stop``, e.g.
+``/recorder/stop``): ``split`` continues in the next MCAP file; ``stop`` closes the bag and
+leaves the node idle; the bag is complete on disk when the answer arrives. Status:
+``/diagnostics`` every ``status_period`` s with the per-topic received / written / dropped
+counts; the counts are logged when the bag closes (``stop``, SIGINT, SIGTERM). An existing
+``output`` is refused: exit code 2.
 """
 
 from __future__ import annotations
@@ -161,8 +163,11 @@ class RecorderNode(Node):
         self._error_reported = False
         self.pub_status = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS,
                                                 contract.status_qos())
-        self.create_service(Trigger, 'split', self._on_split)
-        self.create_service(Trigger, 'stop', self._on_stop)
+        # Private names: trajectory_node offers a Trigger `stop` too. Every server of a name
+        # takes the request and the client keeps the first answer, so a shared `/stop` could
+        # answer before this node had closed the bag (issue #6: a truncated last record).
+        self.create_service(Trigger, '~/split', self._on_split)
+        self.create_service(Trigger, '~/stop', self._on_stop)
         self._discovery = self.create_timer(cfg.discovery_period, self._discover)
         self._ticker = self.create_timer(min(0.05, cfg.chunk_max_duration / 4), self._tick)
         self._status = self.create_timer(cfg.status_period, self._publish_status)
