@@ -93,7 +93,7 @@ def test_replay_same_messages_in_order_at_recorded_timing(graph: Graph, ros: Ros
     clocks, s4 = received_at(ros, Clock, contract.CLOCK, contract.clock_qos())
     proc = start_replay(graph, bag)
     wait_matched(ros, [s1, s2, s3, s4])
-    assert ros.call(SetBool, 'pause', SetBool.Request(data=False)).success
+    assert ros.call(SetBool, 'replay/pause', SetBool.Request(data=False)).success
     # The replayer first waits (bounded) for its publishers to match, then plays 1.5 s.
     ros.spin_until(lambda: len(states) == N_STATES, timeouts.DISCOVERY + timeouts.MESSAGE,
                    f'{N_STATES} replayed robot states (got {len(states)})')
@@ -138,12 +138,12 @@ def test_pause_seek_rate_and_idle(graph: Graph, ros: RosClient, tmp_path: Path) 
     wait_matched(ros, [s1])
     assert ros.node.count_publishers(f'{NS}/notes') == 0       # filtered out
 
-    bad = ros.call(Seek, 'seek', Seek.Request(time=99.0))
+    bad = ros.call(Seek, 'replay/seek', Seek.Request(time=99.0))
     assert not bad.success and 'outside' in bad.message
-    assert ros.call(Seek, 'seek', Seek.Request(time=1.0)).success   # while paused
+    assert ros.call(Seek, 'replay/seek', Seek.Request(time=1.0)).success   # while paused
     ros.spin_for(0.3)                           # observation window: paused, nothing comes
     assert states == []
-    assert ros.call(SetBool, 'pause', SetBool.Request(data=False)).success
+    assert ros.call(SetBool, 'replay/pause', SetBool.Request(data=False)).success
     remaining = N_STATES - 200                  # 1.0 s into the bag = tick 200
     ros.spin_until(lambda: len(states) == remaining, timeouts.DISCOVERY + timeouts.MESSAGE,
                    f'{remaining} states after the seek (got {len(states)})')
@@ -154,7 +154,7 @@ def test_pause_seek_rate_and_idle(graph: Graph, ros: RosClient, tmp_path: Path) 
     assert proc.alive()                         # at_end=idle
     # Idle at the end: a seek plays again.
     states.clear()
-    assert ros.call(Seek, 'seek', Seek.Request(time=1.4)).success
+    assert ros.call(Seek, 'replay/seek', Seek.Request(time=1.4)).success
     ros.spin_until(lambda: len(states) == 20, timeouts.MESSAGE, 'the states after 1.4 s')
     assert [m.tick for _, m in states] == list(range(280, N_STATES))
     assert proc.stop() == 0, proc.log()

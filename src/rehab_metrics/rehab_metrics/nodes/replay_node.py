@@ -9,7 +9,8 @@ message logged ``dt`` after the replay's start point is published ``dt / rate`` 
 (nodes run with ``use_sim_time`` follow the bag); a ``/clock`` topic recorded in the bag is
 not replayed when ``publish_clock`` is on, so that there is one clock.
 
-Services: ``pause`` (std_srvs/SetBool: true pauses, false resumes), ``seek``
+Services, private to the node (``/replay/pause``; the supervisor owns the global ``pause``):
+``~/pause`` (std_srvs/SetBool: true pauses, false resumes), ``~/seek``
 (rehab_interfaces/Seek: jump to ``time`` s from the start of the bag). At the end: exit
 (``at_end:=exit``, exit code 0), stay idle (``idle``), or start over (``loop:=true``).
 Parameters: ``bag``, ``rate``, ``loop``, ``topics`` (patterns; default all), ``start_offset``
@@ -153,8 +154,8 @@ class ReplayNode(Node):
         self.published = 0
         self.late_max_ns = 0
         self.late_count = 0
-        self.create_service(SetBool, 'pause', self._on_pause)
-        self.create_service(Seek, 'seek', self._on_seek)
+        self.create_service(SetBool, '~/pause', self._on_pause)
+        self.create_service(Seek, '~/seek', self._on_seek)
         self._thread = threading.Thread(target=self._play, name='replay', daemon=True)
         self._thread.start()
         span = (self.reader.end_ns - self.reader.start_ns) * 1e-9
