@@ -60,6 +60,14 @@ def test_offline_analysis_equals_the_analyzer(tmp_path: Path,
     assert len(data['trials']) == 2
     # the second trial lags by 0.2 rad
     assert data['trials'][1]['metrics']['position_error_rms.elbow'] == pytest.approx(0.2)
+    # the effort, power and per-segment figures come out of the bag too (same numbers)
+    for tr in data['trials']:
+        m = tr['metrics']
+        assert m['effort_max.elbow'] == pytest.approx(0.7, abs=1e-3)
+        assert m['motor_power.elbow'] > 0.0 and m['assistance_rms.elbow'] > 0.0
+        assert {'segment0.error_rms.elbow', 'segment2.torque_peak.elbow',
+                'final_error.elbow'} <= set(m)
+    assert data['trials'][1]['metrics']['final_error.elbow'] == pytest.approx(0.2)
     rows = (tmp_path / 'session' / 'trials.csv').read_text().splitlines()
     assert len(rows) == 3 and 'position_error_rms_deg.elbow [deg]' in rows[0]
     cyc = (tmp_path / 'session' / 'cycles.csv').read_text().splitlines()

@@ -9,15 +9,19 @@ import pytest
 
 from rehab_metrics.core.metrics import (
     AssistanceTracker,
+    SignalAccumulator,
     SuccessRateWindow,
     TrackingAccumulator,
     box_stats,
+    distance_error,
     effort_ratio,
     individuation_ratio,
     individuation_summary,
     max_rom,
+    mean_abs_power,
     motor_function_index,
     position_error,
+    signal_stats,
     strength_index,
     success_rate,
     work_index,
@@ -153,3 +157,71 @@ def test_box_stats_quartiles_whiskers_outliers() -> None:
     assert b.minimum == 1.0 and b.maximum == 100.0
     with pytest.raises(MetricInputError):
         box_stats([math.nan])
+
+
+def test_signal_stats_of_a_sinusoid() -> None:
+    """A sin over whole periods: RMS A/sqrt(2), max A, mean 0, mean |x| 2A/pi."""
+    amp = 3.0
+    x = amp * np.sin(2 * np.pi * np.arange(4000) / 1000.0)     # 4 periods, 1000 samples
+    st = signal_stats(x)
+    assert st.rms == pytest.approx(amp / math.sqrt(2), rel=1e-12)
+    assert st.max_abs == pytest.approx(amp, rel=1e-12)
+    assert st.mean == pytest.approx(0.0, abs=1e-12)
+    assert st.mean_abs == pytest.approx(2 * amp / math.pi, rel=1e-5)
+    assert st.n == 4000
+    with pytest.raises(MetricInputError):
+        signal_stats([])
+
+
+def test_mean_abs_power_of_known_sinusoids() -> None:
+    """effort A sin, velocity B sin: p = A B sin^2, mean A B / 2; velocity B cos:
+    |p| = A B / 2 |sin 2wt|, mean A B / pi; the sign of the work does not matter."""
+    w = 2 * np.pi * np.arange(2000) / 1000.0
+    amp_e, amp_v = 2.0, 0.5
+    assert mean_abs_power(amp_e * np.sin(w), amp_v * np.sin(w)) == pytest.approx(
+        amp_e * amp_v / 2, rel=1e-12)
+    assert mean_abs_power(amp_e * np.sin(w), -amp_v * np.sin(w)) == pytest.approx(
+        amp_e * amp_v / 2, rel=1e-12)
+    assert mean_abs_power(amp_e * np.sin(w), amp_v * np.cos(w)) == pytest.approx(
+        amp_e * amp_v / math.pi, rel=1e-4)      # sampling: 500 samples per |sin| period
+    with pytest.raises(MetricInputError):
+        mean_abs_power([1.0, 2.0], [1.0])
+
+
+def test_distance_error_of_a_3_4_5_offset() -> None:
+    target = np.array([[0.0, 0.0], [1.0, 1.0], [2.0, 0.5], [0.0, 0.0]])
+    actual = target - np.array([[0.03, 0.04], [0.03, 0.04], [0.0, 0.0], [0.0, 0.0]])
+    e = distance_error(target, actual)
+    assert e.rms == pytest.approx(0.05 / math.sqrt(2))
+    assert e.max_abs == pytest.approx(0.05) and e.mean_abs == pytest.approx(0.025)
+    with pytest.raises(MetricInputError):
+        distance_error(target, actual[:, :1])
+
+
+def test_signal_accumulator_equals_the_batch_function() -> None:
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.5, 2.0, size=(3 * SignalAccumulator.BATCH + 17, 2))
+    acc = SignalAccumulator(2)
+    assert all(math.isnan(v) for v in acc.rms()) and acc.count == 0
+    for row in x[:300]:
+        acc.update(row)
+    early = acc.clone()
+    for row in x[300:]:
+        acc.update(row)
+    for j in range(2):
+        st = signal_stats(x[:, j])
+        assert acc.rms()[j] == pytest.approx(st.rms, rel=1e-12)
+        assert acc.max_abs()[j] == st.max_abs
+        assert acc.mean()[j] == pytest.approx(st.mean, rel=1e-12)
+        assert acc.mean_abs()[j] == pytest.approx(st.mean_abs, rel=1e-12)
+        # a clone is independent of the samples added after it
+        assert early.rms()[j] == pytest.approx(signal_stats(x[:300, j]).rms, rel=1e-12)
+    # reading does not change the arithmetic: the same stream gives bit-equal results
+    again = SignalAccumulator(2)
+    for k, row in enumerate(x):
+        again.update(row)
+        if k % 97 == 0:
+            again.rms()
+    assert again.rms() == acc.rms() and again.mean_abs() == acc.mean_abs()
+    with pytest.raises(MetricInputError):
+        acc.update(np.zeros(3))

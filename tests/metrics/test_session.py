@@ -27,14 +27,18 @@ def _stamp(msg, t: float) -> None:
     msg.header.stamp.nanosec = int(round((t - math.floor(t)) * 1e9))
 
 
-def state(t: float, pos, inter=None, robot='elbow', names=('elbow',), sensors=None):
+def state(t: float, pos, inter=None, robot='elbow', names=('elbow',), sensors=None,
+          effort=None, velocity=None, task=None):
     m = RobotState()
     _stamp(m, t)
     m.robot = robot
     m.name = list(names)
     m.position = [float(p) for p in pos]
-    m.velocity = [0.0] * len(names)
-    m.effort = [0.5] * len(names)
+    m.velocity = [float(v) for v in (velocity if velocity is not None else [0.0] * len(names))]
+    m.effort = [float(e) for e in (effort if effort is not None else [0.5] * len(names))]
+    if task:
+        m.task_name = list(task)
+        m.task_position = [float(v) for v in task.values()]
     m.interaction = [float(x) for x in (inter if inter is not None else [0.0] * len(names))]
     if sensors:
         m.sensor_name = list(sensors)
@@ -42,9 +46,10 @@ def state(t: float, pos, inter=None, robot='elbow', names=('elbow',), sensors=No
     return m
 
 
-def target(t: float, pos, segment=0, trial=0, active=True, names=('elbow',)):
+def target(t: float, pos, segment=0, trial=0, active=True, names=('elbow',), space=0):
     m = Target()
     _stamp(m, t)
+    m.space = space
     m.name = list(names)
     m.position = [float(p) for p in pos]
     m.velocity = [0.0] * len(names)
@@ -64,7 +69,8 @@ def sup(t: float, st: int):
 
 
 def elbow_events(trial: int = 0, t0: float = 0.0, cycles: int = 3, offset: float = 0.1):
-    """Cycles of theta_d = 1 - cos(2 pi t / T); the patient lags by ``offset`` rad."""
+    """Cycles of theta_d = 1 - cos(2 pi t / T); the patient lags by ``offset`` rad; the
+    motor applies 0.5 + 0.2 sin(2 pi t / T) N*m at the velocity of theta_d."""
     ev = []
     n = int(cycles * PERIOD * RATE)
     for k in range(n):
@@ -78,7 +84,10 @@ def elbow_events(trial: int = 0, t0: float = 0.0, cycles: int = 3, offset: float
         st.name = ['elbow']
         st.assistance_effort = [0.3 * math.sin(2 * math.pi * u)]
         ev.append(('controller/status', t, st))
-        ev.append(('robot_state', t, state(t, [ref - offset], [1.0], sensors={'f_e': 2.0})))
+        vel = 2 * math.pi / PERIOD * math.sin(2 * math.pi * u)
+        eff = 0.5 + 0.2 * math.sin(2 * math.pi * u)
+        ev.append(('robot_state', t, state(t, [ref - offset], [1.0], sensors={'f_e': 2.0},
+                                           effort=[eff], velocity=[vel])))
     return ev
 
 
@@ -234,3 +243,114 @@ def test_note_game_stream_emits_note_records(origin: str) -> None:
     assert s['session']['metrics']['notes_blocked'] == 1
     assert s['success_curve'] == [[t_start + 1.0, 1.0], [t_start + 2.0, 0.5]]
     assert s['joint_unit'] == 'm'
+
+
+def _status(t: float, names, assistance):
+    st = ControllerStatus()
+    _stamp(st, t)
+    st.name = list(names)
+    st.assistance_effort = [float(a) for a in assistance]
+    return st
+
+
+def test_effort_power_and_assistance_at_the_full_rate() -> None:
+    """1 kHz over two whole periods: effort A sin -> RMS A/sqrt(2), max A; in phase with a
+    velocity B sin -> mean |power| A B / 2; in quadrature (B cos) -> A B / pi."""
+    rate, amp_e, amp_v, amp_a = 1000.0, 2.0, 3.0, 0.8
+    names = ('inphase', 'quadrature', 'spike')
+    an = SessionAnalyzer()          # default 50 Hz series: the metrics must not use it
+    for k in range(2000):
+        t = k / rate
+        w = 2 * math.pi * t
+        e = amp_e * math.sin(w)
+        spike = 5.0 if k == 1001 else 0.0       # one sample between two series samples
+        an.feed('target', t, target(t, [0.0, 0.0, 0.0], names=names))
+        an.feed('controller/status', t, _status(t, names, [amp_a * math.sin(w), 0.0, 0.0]))
+        an.feed('robot_state', t, state(t, [0.0, 0.0, 0.0], [0.7, -0.7, 0.0], names=names,
+                                        effort=[e, e, spike],
+                                        velocity=[amp_v * math.sin(w), amp_v * math.cos(w),
+                                                  1.0]))
+    s = an.summary()
+    m, units = s['trials'][0]['metrics'], s['trials'][0]['units']
+    assert m['effort_rms.inphase'] == pytest.approx(amp_e / math.sqrt(2), rel=1e-9)
+    assert m['effort_max.inphase'] == pytest.approx(amp_e, rel=1e-12)
+    assert m['motor_power.inphase'] == pytest.approx(amp_e * amp_v / 2, rel=1e-9)
+    assert m['motor_power.quadrature'] == pytest.approx(amp_e * amp_v / math.pi, rel=1e-4)
+    assert m['assistance_rms.inphase'] == pytest.approx(amp_a / math.sqrt(2), rel=1e-9)
+    assert m['interaction_mean.inphase'] == pytest.approx(0.7)
+    assert m['interaction_mean.quadrature'] == pytest.approx(-0.7)
+    assert m['interaction_rms.quadrature'] == pytest.approx(0.7)
+    # the spike is one 1 kHz sample: in the metrics, not in the decimated series
+    assert m['effort_max.spike'] == 5.0
+    assert m['motor_power.spike'] == pytest.approx(5.0 / 2000)
+    assert max(row[2] for row in s['series']['effort']) == 0.0
+    assert units['effort_rms.inphase'] == 'N*m' and units['motor_power.inphase'] == 'W'
+    # one trial: the session figures are the same samples
+    assert s['session']['metrics']['effort_rms.inphase'] == m['effort_rms.inphase']
+    assert s['session']['metrics']['motor_power.quadrature'] == m['motor_power.quadrature']
+
+
+def test_segment_errors_torque_peaks_and_final_error() -> None:
+    """Segment 0: constant 0.1 rad error, assistance 1.5 N*m; segment 1: 0.2 sin error
+    over two whole periods, assistance -2.5 N*m."""
+    an = SessionAnalyzer()
+    errors = []
+    for k in range(300):
+        t = k / RATE
+        seg = 0 if k < 100 else 1
+        err = 0.1 if seg == 0 else 0.2 * math.sin(2 * math.pi * (k - 100) / RATE)
+        errors.append(err)
+        an.feed('target', t, target(t, [1.0], segment=seg))
+        an.feed('controller/status', t, _status(t, ['elbow'], [1.5 if seg == 0 else -2.5]))
+        an.feed('robot_state', t, state(t, [1.0 - err]))
+    records = an.finish()
+    m = an.summary()['trials'][0]['metrics']
+    assert m['segment0.error_rms.elbow'] == pytest.approx(0.1)
+    assert m['segment1.error_rms.elbow'] == pytest.approx(0.2 / math.sqrt(2), rel=1e-9)
+    assert m['segment0.torque_peak.elbow'] == 1.5
+    assert m['segment1.torque_peak.elbow'] == 2.5
+    assert m['final_error.elbow'] == pytest.approx(abs(errors[-1]), abs=1e-12)
+    assert 'segment2.error_rms.elbow' not in m
+    # the CYCLE record of segment 1 (closed with the trial) says the same
+    cyc = [r for r in an.records if r.scope is Scope.CYCLE]
+    assert [r.index for r in cyc] == [0, 1] and any(r.scope is Scope.TRIAL for r in records)
+    c1 = dict(zip(cyc[1].names, cyc[1].values, strict=True))
+    assert c1['cycle.error_rms.elbow'] == pytest.approx(m['segment1.error_rms.elbow'])
+
+
+def test_task_space_target_is_scored_against_the_hand() -> None:
+    """The hand is (3, 4) cm off the task-space target for half the samples, on it for the
+    other half: distance RMS 5 cm / sqrt(2), max 5 cm."""
+    joints, n = ('shoulder', 'elbow'), 200
+    an = SessionAnalyzer()
+    for k in range(n):
+        t = k / RATE
+        goal = {'x': 0.3 + 0.001 * k, 'y': 0.1}
+        off = (0.03, 0.04) if k < n // 2 else (0.0, 0.0)
+        hand = {'x': goal['x'] - off[0], 'y': goal['y'] - off[1]}
+        an.feed('target', t, target(t, list(goal.values()), names=tuple(goal), space=1))
+        an.feed('robot_state', t, state(t, [0.2, 0.4], robot='planar_arm', names=joints,
+                                        effort=[1.0, -2.0], velocity=[0.5, 0.5], task=hand))
+    s = an.summary()
+    m = s['trials'][0]['metrics']
+    assert m['task_samples'] == n and s['input']['untracked_samples'] == 0
+    assert m['task_error_rms'] == pytest.approx(0.05 / math.sqrt(2), rel=1e-9)
+    assert m['task_error_max'] == pytest.approx(0.05, rel=1e-9)
+    assert m['task_error_rms.x'] == pytest.approx(0.03 / math.sqrt(2), rel=1e-9)
+    assert m['task_error_max.y'] == pytest.approx(0.04, rel=1e-9)
+    assert s['trials'][0]['units']['task_error_rms'] == 'm'
+    assert m['effort_rms.elbow'] == 2.0 and m['motor_power.elbow'] == 1.0
+    # no joint target: no joint tracking figure
+    assert m['samples'] == 0 and m['position_error_rms.elbow'] is None
+    assert s['session']['metrics']['task_error_max'] == m['task_error_max']
+
+
+def test_task_target_without_matching_coordinates_is_untracked() -> None:
+    an = SessionAnalyzer()
+    for k in range(50):
+        t = k / RATE
+        an.feed('target', t, target(t, [0.3, 0.1], names=('x', 'y'), space=1))
+        an.feed('robot_state', t, state(t, [0.0], task={'u': 0.3, 'v': 0.1}))
+    s = an.summary()
+    assert s['input']['untracked_samples'] == 50
+    assert s['trials'] == []

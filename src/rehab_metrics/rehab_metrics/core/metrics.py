@@ -32,15 +32,20 @@ __all__ = [
     'INDIVIDUATION_RATIO_LIMIT',
     'PositionError',
     'SUCCESS_WINDOW',
+    'SignalAccumulator',
+    'SignalStats',
     'SuccessRateWindow',
     'TrackingAccumulator',
     'box_stats',
+    'distance_error',
     'effort_ratio',
     'individuation_ratio',
     'individuation_summary',
     'max_rom',
     'motor_function_index',
+    'mean_abs_power',
     'position_error',
+    'signal_stats',
     'strength_index',
     'success_rate',
     'work_index',
@@ -269,6 +274,141 @@ class TrackingAccumulator:
     def error_mean_abs(self) -> list[float]:
         v = self._view()
         return self._per_joint(v.sum_abs / max(self.count, 1))
+
+
+# ------------------------------------------------------------------------------------------
+# Effort, power and task-space error (statistics of one signal per joint)
+# ------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SignalStats:
+    """RMS, maximum |x|, mean and mean |x| of one signal's samples (unit of the signal)."""
+
+    rms: float
+    max_abs: float
+    mean: float
+    mean_abs: float
+    n: int
+
+
+def signal_stats(x: ArrayLike) -> SignalStats:
+    """Statistics of a sampled signal, e.g. an actuator effort: a sinusoid of amplitude A
+    over whole periods has rms A/sqrt(2), max_abs A, mean 0 and mean_abs 2A/pi."""
+    a = _vector(x, 'x')
+    return SignalStats(rms=float(np.sqrt(np.mean(a * a))), max_abs=float(np.max(np.abs(a))),
+                       mean=float(np.mean(a)), mean_abs=float(np.mean(np.abs(a))),
+                       n=int(a.size))
+
+
+def mean_abs_power(effort: ArrayLike, velocity: ArrayLike) -> float:
+    """Mean |effort x velocity| over the samples: the actuator's mean mechanical power, W
+    (N*m x rad/s or N x m/s), positive whether the motor drives or brakes the joint."""
+    e, v = _pair(effort, velocity, 'effort', 'velocity')
+    return float(np.mean(np.abs(e * v)))
+
+
+def distance_error(target: ArrayLike, actual: ArrayLike) -> PositionError:
+    """Statistics of the distance |target - actual| between two points per sample.
+
+    ``target`` and ``actual`` have shape (samples, coordinates), e.g. the hand position
+    and its task-space target (m). ``rms`` is sqrt(mean |e|^2), ``max_abs`` max |e|.
+    """
+    d = np.asarray(target, dtype=np.float64)
+    a = np.asarray(actual, dtype=np.float64)
+    if d.ndim != 2 or d.shape != a.shape or d.shape[0] == 0:
+        raise MetricInputError(f'target and actual must be non-empty (samples, coordinates) '
+                               f'arrays of one shape, got {d.shape} and {a.shape}')
+    if not (np.all(np.isfinite(d)) and np.all(np.isfinite(a))):
+        raise MetricInputError('target or actual holds non-finite samples (NaN or inf)')
+    dist = np.sqrt(np.sum((d - a) ** 2, axis=1))
+    return PositionError(rms=float(np.sqrt(np.mean(dist * dist))),
+                         max_abs=float(np.max(dist)), mean_abs=float(np.mean(dist)),
+                         n=int(dist.size))
+
+
+class _SignalSums:
+    """Running sums of :class:`SignalAccumulator`."""
+
+    def __init__(self, n: int) -> None:
+        self.sum = np.zeros(n)
+        self.sum_abs = np.zeros(n)
+        self.sum_sq = np.zeros(n)
+        self.max_abs = np.zeros(n)
+
+    def copy(self) -> _SignalSums:
+        out = _SignalSums(0)
+        out.sum, out.sum_abs = self.sum.copy(), self.sum_abs.copy()
+        out.sum_sq, out.max_abs = self.sum_sq.copy(), self.max_abs.copy()
+        return out
+
+    def fold(self, rows: list[FloatArray]) -> None:
+        x = np.array(rows)
+        ax = np.abs(x)
+        self.sum += x.sum(axis=0)
+        self.sum_abs += ax.sum(axis=0)
+        self.sum_sq += (x * x).sum(axis=0)
+        self.max_abs = np.maximum(self.max_abs, ax.max(axis=0))
+
+
+class SignalAccumulator:
+    """Streaming :func:`signal_stats` of n channels (joints, or any stacked signals).
+
+    ``update(x)`` takes one sample of shape (n,). Folded in fixed batches like
+    :class:`TrackingAccumulator`, so the results do not depend on when they are read.
+    Every result is NaN per channel before the first sample.
+    """
+
+    BATCH = 256
+
+    def __init__(self, n: int) -> None:
+        if n <= 0:
+            raise MetricInputError(f'a signal accumulator needs at least one channel, got {n}')
+        self.n = n
+        self.count = 0
+        self._shape = (n,)
+        self._sums = _SignalSums(n)
+        self._rows: list[FloatArray] = []
+
+    def update(self, x: FloatArray) -> None:
+        if x.shape != self._shape:
+            raise MetricInputError(f'a sample must have shape ({self.n},), got {x.shape}')
+        self._rows.append(x)
+        self.count += 1
+        if len(self._rows) >= self.BATCH:
+            self._sums.fold(self._rows)
+            self._rows = []
+
+    def clone(self) -> SignalAccumulator:
+        """An independent copy (the pending sample arrays are shared: never mutated)."""
+        out = SignalAccumulator(self.n)
+        out.count = self.count
+        out._sums = self._sums.copy()
+        out._rows = list(self._rows)
+        return out
+
+    def _view(self) -> _SignalSums:
+        if not self._rows:
+            return self._sums
+        view = self._sums.copy()
+        view.fold(self._rows)
+        return view
+
+    def _per_channel(self, values: FloatArray) -> list[float]:
+        if self.count == 0:
+            return [math.nan] * self.n
+        return [float(v) for v in values]
+
+    def rms(self) -> list[float]:
+        return self._per_channel(np.sqrt(self._view().sum_sq / max(self.count, 1)))
+
+    def max_abs(self) -> list[float]:
+        return self._per_channel(self._view().max_abs)
+
+    def mean(self) -> list[float]:
+        return self._per_channel(self._view().sum / max(self.count, 1))
+
+    def mean_abs(self) -> list[float]:
+        return self._per_channel(self._view().sum_abs / max(self.count, 1))
 
 
 # ------------------------------------------------------------------------------------------

@@ -19,6 +19,13 @@ status) stamped at or before t; in lock-step the trajectory answers the state of
 a target of the same stamp, so the pairing is exact. Only samples whose target is ``active``
 count. ``Target.trial`` changes open a new trial, the supervisor's DONE closes it;
 ``Target.segment`` changes (or the known ``cycle_period``) delimit movement cycles.
+
+Every scored sample also feeds, at the full rate, the effort figures of its scope (trial and
+session): applied actuator effort RMS / max, mean |effort x velocity|, interaction, the
+controller's assistance effort; joint-space samples the per-segment error and torque peak
+and the final error. A task-space target (``Target.space`` TASK) is scored against the
+state's ``task_position`` (``task_error_*``) and feeds no joint tracking metric; a target
+that matches neither the joints nor the task coordinates counts as ``untracked``.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from rehab_metrics.core.cycles import Cycle, cycle_statistics, segment_by_index,
 from rehab_metrics.core.metrics import (
     AssistanceTracker,
     FloatArray,
+    SignalAccumulator,
     TrackingAccumulator,
     box_stats,
 )
@@ -215,9 +223,12 @@ class _StateEv:
     names: tuple[str, ...]
     robot: str
     position: FloatArray
+    velocity: FloatArray          # empty when the driver does not report it
     effort: FloatArray
     interaction: FloatArray
     sensors: tuple[tuple[str, float], ...]
+    task_names: tuple[str, ...]
+    task_position: FloatArray     # indexed like task_names (empty without task space)
 
 
 @dataclass(frozen=True)
@@ -280,6 +291,17 @@ def _arr(msg: Any, name: str, n: int | None, allow_empty: bool = False) -> Float
     return a
 
 
+def _optional(msg: Any, name: str, n: int) -> FloatArray:
+    """A field the metrics can do without: empty when absent, mis-sized or non-finite."""
+    try:
+        a = np.asarray(getattr(msg, name, ()), dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        return np.zeros(0)
+    if a.size != n or not math.isfinite(float(a.sum())):
+        return np.zeros(0)
+    return a
+
+
 def _names(msg: Any, attr: str = 'name') -> tuple[str, ...]:
     try:
         return tuple(str(s) for s in getattr(msg, attr))
@@ -299,10 +321,13 @@ def _parse(kind: Kind, msg: Any) -> Any:
         inter = _arr(msg, 'interaction', n, allow_empty=True)
         snames = _names(msg, 'sensor_name')
         svals = _arr(msg, 'sensor_value', len(snames))
+        tnames = tuple(str(s) for s in getattr(msg, 'task_name', ()) or ())
+        tpos = _optional(msg, 'task_position', len(tnames)) if tnames else np.zeros(0)
         return _StateEv(t, int(getattr(msg, 'tick', 0)), names, str(getattr(msg, 'robot', '')),
-                        pos,
+                        pos, _optional(msg, 'velocity', n),
                         eff if eff.size else np.zeros(n), inter if inter.size else np.zeros(n),
-                        tuple(zip(snames, (float(v) for v in svals), strict=True)))
+                        tuple(zip(snames, (float(v) for v in svals), strict=True)),
+                        tnames if tpos.size else (), tpos)
     if kind is _TG:
         names = _names(msg)
         pos = _arr(msg, 'position', len(names))
@@ -338,6 +363,50 @@ def _parse(kind: Kind, msg: Any) -> Any:
 
 # --- per-trial state ----------------------------------------------------------------------
 
+class _Signals:
+    """Effort, power, assistance and task-space error of one scope (a trial, the session).
+
+    Every scored sample adds its applied effort and measured interaction; its mechanical
+    power effort x velocity when the state reports a velocity; the controller's assistance
+    effort when a controller/status for all joints has arrived; the hand's distance to a
+    task-space target when the target is in task space.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.effort = SignalAccumulator(2 * n)      # [effort | interaction]
+        self.power = SignalAccumulator(n)
+        self.assistance = SignalAccumulator(n)
+        self.task_names: tuple[str, ...] = ()
+        self.task: SignalAccumulator | None = None  # [|e| | e per task coordinate]
+
+    def clone(self) -> _Signals:
+        out = copy.copy(self)
+        out.effort, out.power = self.effort.clone(), self.power.clone()
+        out.assistance = self.assistance.clone()
+        out.task = self.task.clone() if self.task is not None else None
+        return out
+
+    def update(self, effort: FloatArray, power: FloatArray | None,
+               assistance: FloatArray | None) -> None:
+        """One sample: [effort | interaction], effort x velocity and assistance (None when
+        the sample has no velocity / no controller status)."""
+        self.effort.update(effort)
+        if power is not None:
+            self.power.update(power)
+        if assistance is not None:
+            self.assistance.update(assistance)
+
+    def update_task(self, names: tuple[str, ...], error: FloatArray) -> None:
+        if self.task is None:
+            self.task_names = names
+            self.task = SignalAccumulator(1 + len(names))
+        elif names != self.task_names:
+            return      # other task coordinates than the scope began with: not comparable
+        dist = math.sqrt(float(np.dot(error, error)))
+        self.task.update(np.concatenate(([dist], error)))
+
+
 class _Trial:
     def __init__(self, index: int, t0: float, names: tuple[str, ...],
                  channels: tuple[str, ...], judge: NoteJudge) -> None:
@@ -347,6 +416,10 @@ class _Trial:
         self.names = names
         self.channels = channels
         self.tracking = TrackingAccumulator(len(names))
+        self.signals = _Signals(len(names))
+        # Target.segment -> [target - position | cycle torque] of its joint-space samples
+        self.segments: dict[int, SignalAccumulator] = {}
+        self.last_error: FloatArray | None = None
         self.sensor_max = [-math.inf] * len(channels)
         self.sensor_work = [0.0] * len(channels)
         self.prev_theta0: float | None = None
@@ -364,6 +437,8 @@ class _Trial:
         """Independent copy; the per-sample arrays are shared (they are never mutated)."""
         out = copy.copy(self)
         out.tracking = self.tracking.clone()
+        out.signals = self.signals.clone()
+        out.segments = {k: a.clone() for k, a in self.segments.items()}
         out.sensor_max = list(self.sensor_max)
         out.sensor_work = list(self.sensor_work)
         out.t, out.pos, out.ref = list(self.t), list(self.pos), list(self.ref)
@@ -418,6 +493,9 @@ class SessionAnalyzer:
         self.records: list[Record] = []
         self.outcomes: list[NoteOutcome] = []
         self._session: TrackingAccumulator | None = None
+        self._session_signals: _Signals | None = None
+        # controller/status assistance in joint order, for the status it was taken from
+        self._aligned: tuple[_StatusEv | None, FloatArray | None] = (None, None)
         self._session_sensor_max: list[float] = []
         self._session_sensor_work: list[float] = []
         self._session_prev0: float | None = None
@@ -534,6 +612,7 @@ class SessionAnalyzer:
             chosen = wanted or sensor_names
             self.channels = tuple(c for c in chosen if c in sensor_names)
             self._session = TrackingAccumulator(len(self.names))
+            self._session_signals = _Signals(len(self.names))
             self._session_sensor_max = [-math.inf] * len(self.channels)
             self._session_sensor_work = [0.0] * len(self.channels)
         elif ev.names != self.names:
@@ -544,7 +623,8 @@ class SessionAnalyzer:
         if tgt is None or not tgt.active:
             return out
         ref = self._match_target(tgt)
-        if ref is None:
+        task_error = self._task_error(tgt, ev) if ref is None else None
+        if ref is None and task_error is None:
             self.untracked += 1
             return out
         if self._trial is None or self._trial.index != tgt.trial:
@@ -554,7 +634,21 @@ class SessionAnalyzer:
         trial = self._trial
         assert trial is not None
         trial.end = ev.t
-        torque, kind = self._torque(ev)
+        assistance = self._assistance()
+        effort = np.concatenate((ev.effort, ev.interaction))
+        power = ev.effort * ev.velocity if ev.velocity.size else None
+        assert self._session_signals is not None
+        trial.signals.update(effort, power, assistance)
+        self._session_signals.update(effort, power, assistance)
+        if ref is None:
+            # Task-space target: the hand's error and the efforts; no joint tracking.
+            assert task_error is not None
+            trial.signals.update_task(tgt.names, task_error)
+            self._session_signals.update_task(tgt.names, task_error)
+            return out
+        torque, kind = (assistance, 'assistance') if (
+            assistance is not None and self.config.torque_source == 'assistance') \
+            else (ev.effort, 'effort')
         trial.torque_kinds.add(kind)
         # Cycle boundary (segment index or known period) before storing the new sample.
         seg = (tgt.segment if self.config.cycle_period <= 0.0
@@ -568,6 +662,12 @@ class SessionAnalyzer:
         trial.torque.append(torque)
         trial.seg.append(seg)
         trial.tracking.update(ref, ev.position, ev.interaction)
+        error = ref - ev.position
+        trial.last_error = error
+        seg_acc = trial.segments.get(tgt.segment)
+        if seg_acc is None:
+            seg_acc = trial.segments[tgt.segment] = SignalAccumulator(2 * len(self.names))
+        seg_acc.update(np.concatenate((error, torque)))
         assert self._session is not None
         self._session.update(ref, ev.position, ev.interaction)
         sensors = dict(ev.sensors)
@@ -608,13 +708,37 @@ class SessionAnalyzer:
             return None
         return np.array([lookup[n] for n in self.names])
 
-    def _torque(self, ev: _StateEv) -> tuple[FloatArray, str]:
+    def _task_error(self, tgt: _TargetEv, ev: _StateEv) -> FloatArray | None:
+        """target - hand position over the target's task coordinates, None without them."""
+        if tgt.joint_space or not tgt.names or not ev.task_names:
+            return None
+        if tgt.names == ev.task_names:
+            return tgt.position - ev.task_position
+        lookup = dict(zip(ev.task_names, ev.task_position, strict=True))
+        if not all(n in lookup for n in tgt.names):
+            return None
+        hand: FloatArray = np.array([lookup[n] for n in tgt.names], dtype=np.float64)
+        return tgt.position - hand
+
+    def _assistance(self) -> FloatArray | None:
+        """The last controller/status assistance effort in joint order (None until a status
+        with every joint arrives); aligned once per status message."""
         st = self._status
-        if self.config.torque_source == 'assistance' and st is not None and st.assistance.size:
-            lookup = dict(zip(st.names, st.assistance, strict=True))
-            if all(n in lookup for n in self.names):
-                return np.array([lookup[n] for n in self.names]), 'assistance'
-        return ev.effort, 'effort'
+        if st is None:
+            return None
+        cached_for, aligned = self._aligned
+        if cached_for is st:
+            return aligned
+        aligned = None
+        if st.assistance.size:
+            if st.names == self.names:
+                aligned = st.assistance
+            else:
+                lookup = dict(zip(st.names, st.assistance, strict=True))
+                if all(n in lookup for n in self.names):
+                    aligned = np.array([lookup[n] for n in self.names])
+        self._aligned = (st, aligned)
+        return aligned
 
     def _add_series(self, ev: _StateEv, ref: FloatArray, trial: int) -> None:
         if ev.t < self._series_next:
@@ -709,6 +833,50 @@ class SessionAnalyzer:
             v.add(f'strength_index.{ch}', smax if math.isfinite(smax) else math.nan, 'N')
             v.add(f'work_index.{ch}', w, 'N*rad' if not linear else 'J')
 
+    def _signal_values(self, v: _Values, sig: _Signals) -> None:
+        """Effort, power, assistance and task-space error of a scope, at the full rate."""
+        eu, n = self._eu(), len(self.names)
+        if sig.effort.count:
+            rms, peak, mean = sig.effort.rms(), sig.effort.max_abs(), sig.effort.mean()
+            for j, name in enumerate(self.names):
+                v.add(f'effort_rms.{name}', rms[j], eu)
+                v.add(f'effort_max.{name}', peak[j], eu)
+            for j, name in enumerate(self.names):
+                v.add(f'interaction_mean.{name}', mean[n + j], eu)
+                v.add(f'interaction_rms.{name}', rms[n + j], eu)
+        if sig.power.count:
+            for name, p in zip(self.names, sig.power.mean_abs(), strict=True):
+                v.add(f'motor_power.{name}', p, 'W')
+        if sig.assistance.count:
+            for name, a in zip(self.names, sig.assistance.rms(), strict=True):
+                v.add(f'assistance_rms.{name}', a, eu)
+        task = sig.task
+        if task is not None and task.count:
+            # Coordinates are m except orientation (yaw, ...) in rad; the distance is meant
+            # for position coordinates (the project's task spaces: x, y[, z]).
+            rms, peak = task.rms(), task.max_abs()
+            v.add('task_samples', task.count, '1')
+            v.add('task_error_rms', rms[0], 'm')
+            v.add('task_error_max', peak[0], 'm')
+            for k, c in enumerate(sig.task_names):
+                unit = 'rad' if c in ('roll', 'pitch', 'yaw') else 'm'
+                v.add(f'task_error_rms.{c}', rms[1 + k], unit)
+                v.add(f'task_error_max.{c}', peak[1 + k], unit)
+
+    def _segment_values(self, v: _Values, trial: _Trial) -> None:
+        """Per Target.segment error and torque peak, and the error at the trial's end."""
+        ju, _ = self._units()
+        eu, n = self._eu(), len(self.names)
+        for k in sorted(trial.segments):
+            acc = trial.segments[k]
+            rms, peak = acc.rms(), acc.max_abs()
+            for j, name in enumerate(self.names):
+                v.add(f'segment{k}.error_rms.{name}', rms[j], ju)
+                v.add(f'segment{k}.torque_peak.{name}', peak[n + j], eu)
+        if trial.last_error is not None:
+            for name, e in zip(self.names, trial.last_error, strict=True):
+                v.add(f'final_error.{name}', abs(float(e)), ju)
+
     def _note_values(self, v: _Values, outcomes: Sequence[NoteOutcome]) -> None:
         if not outcomes:
             return
@@ -722,6 +890,8 @@ class SessionAnalyzer:
         v.add('samples', trial.tracking.count, '1')
         v.add('duration', trial.end - trial.start, 's')
         self._tracking_values(v, trial.tracking, trial.sensor_max, trial.sensor_work)
+        self._signal_values(v, trial.signals)
+        self._segment_values(v, trial)
         t1 = math.inf if trial is self._trial else trial.end
         v.add('assistance_count', self.assistance.count(trial.start, t1), '1')
         v.add('assistance_time', self.assistance.duration(now, trial.start, t1), 's')
@@ -805,6 +975,8 @@ class SessionAnalyzer:
             v.add('samples', self._session.count, '1')
             self._tracking_values(v, self._session, self._session_sensor_max,
                                   self._session_sensor_work)
+        if self._session_signals is not None:
+            self._signal_values(v, self._session_signals)
         v.add('assistance_count', self.assistance.count(), '1')
         v.add('assistance_time', self.assistance.duration(now), 's')
         if self._sup is not None:
@@ -849,6 +1021,8 @@ class SessionAnalyzer:
         out.trials, out.records, out.outcomes = (list(self.trials), list(self.records),
                                                  list(self.outcomes))
         out._session = self._session.clone() if self._session is not None else None
+        out._session_signals = (self._session_signals.clone()
+                                if self._session_signals is not None else None)
         out._session_sensor_max = list(self._session_sensor_max)
         out._session_sensor_work = list(self._session_sensor_work)
         out._series = {k: list(v) for k, v in self._series.items()}
