@@ -34,17 +34,6 @@ class TrialWatch:
     robot_ticks: int = 0
     controller_parameters: dict[str, float] = field(default_factory=dict)
     end_reason: str = ''
-    task_position: list[float] = field(default_factory=list)
-    task_error_sq: float = 0.0
-    task_error_max: float = 0.0
-    task_samples: int = 0
-
-    def task_metrics(self) -> dict[str, float]:
-        """Task-space tracking of the hand (arm reaching): RMS / max |target - position|, m."""
-        if not self.task_samples:
-            return {}
-        return {'task_error_rms': math.sqrt(self.task_error_sq / self.task_samples),
-                'task_error_max': self.task_error_max}
 
     @property
     def elapsed(self) -> float:
@@ -56,12 +45,12 @@ class TrialWatch:
 class GraphClient:
     """An rclpy node in the runner process on the session's domain (and namespace)."""
 
-    def __init__(self, domain_id: int, namespace: str = '', *, watch_state: bool = False,
-                 task_error: bool = False) -> None:
-        """``watch_state`` subscribes the 1 kHz robot_state and target (needed without a
-        /clock, i.e. real time, and for ``task_error``); lock-step runs watch /clock only."""
-        self._watch_state = watch_state or task_error
-        self._task_error = task_error
+    def __init__(self, domain_id: int, namespace: str = '', *, watch_state: bool = False
+                 ) -> None:
+        """``watch_state`` subscribes the 1 kHz robot_state (needed without a /clock, i.e.
+        in real time); lock-step runs watch /clock only. Every metric, task-space tracking
+        included, comes from the metrics node's summary."""
+        self._watch_state = watch_state
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -105,8 +94,6 @@ class GraphClient:
 
         def on_state(msg: Any) -> None:
             w.robot_ticks += 1
-            if self._task_error:
-                w.task_position = list(msg.task_position)
             if not self._has_clock:
                 w.sim_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
                 w.last_clock_wall = time.monotonic()
@@ -116,12 +103,6 @@ class GraphClient:
             if msg.active:
                 w.target_active_seen = True
             w.progress = float(msg.progress)
-            if self._task_error and msg.active and msg.space == 1 and w.task_position:
-                n = min(len(w.task_position), len(msg.position))
-                e2 = sum((msg.position[i] - w.task_position[i]) ** 2 for i in range(n))
-                w.task_error_sq += e2
-                w.task_error_max = max(w.task_error_max, math.sqrt(e2))
-                w.task_samples += 1
 
         def on_sup(msg: Any) -> None:
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9

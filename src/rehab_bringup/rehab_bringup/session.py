@@ -155,9 +155,7 @@ class Runner:
     def open(self) -> None:
         from rehab_bringup.client import GraphClient
 
-        space = str((self.protocol.data['trajectory'].get('params') or {}).get('space', 'joint'))
-        self.client = GraphClient(self.domain_id, self.namespace,
-                                  watch_state=not self.lockstep, task_error=space == 'task')
+        self.client = GraphClient(self.domain_id, self.namespace, watch_state=not self.lockstep)
 
     def close(self) -> None:
         if self.group is not None:
@@ -240,8 +238,6 @@ class Runner:
             result['summary'] = summary
             metrics = trial_metrics(summary)
             metrics.setdefault('assistance_count', float(watch.assistance_count))
-            for k, v in watch.task_metrics().items():
-                metrics[k] = v
             for k, v in watch.controller_parameters.items():
                 metrics[f'controller.{k}'] = v
             metrics['runner.sim_time'] = float(watch.elapsed)

@@ -23,6 +23,7 @@ from typing import Any
 from rehab_bringup.core import assertions
 from rehab_bringup.core.yamlsrc import Source, apply_overrides, get_path, load_yaml
 from rehab_bringup.errors import AssertionSyntaxError, ConfigError
+from rehab_sim.core import robots
 
 __all__ = [
     'Mode',
@@ -108,26 +109,9 @@ ROBOT_KEYS = ('control_rate', 'default_controller', 'gains', 'design', 'limits_m
               'description')
 
 
-def _robot_spec(name: str) -> Any | None:
-    """``rehab_sim.core.robots.get_robot(name)`` or None when that module is unavailable."""
-    try:
-        from rehab_sim.core import robots  # noqa: PLC0415 - optional until the sim lands
-    except ImportError:
-        return None
-    return robots.get_robot(name)
-
-
-def known_robots() -> list[str] | None:
-    try:
-        from rehab_sim.core import robots  # noqa: PLC0415
-    except ImportError:
-        return None
-    for attr in ('list_robots', 'robot_names'):
-        fn = getattr(robots, attr, None)
-        if callable(fn):
-            return sorted(fn())
-    reg = getattr(robots, 'ROBOTS', None)
-    return sorted(reg) if isinstance(reg, Mapping) else None
+def known_robots() -> list[str]:
+    """The robots the simulator models."""
+    return list(robots.robot_names())
 
 
 def load_robots(path: str | Path | None = None) -> dict[str, RobotConfig]:
@@ -138,7 +122,7 @@ def load_robots(path: str | Path | None = None) -> dict[str, RobotConfig]:
     out: dict[str, RobotConfig] = {}
     for name, entry in src.data.items():
         key = str(name)
-        if valid is not None and key not in valid:
+        if key not in valid:
             raise src.error(key, f'unknown robot; rehab_sim knows: {", ".join(valid)}')
         if not isinstance(entry, dict):
             raise src.error(key, 'must be a mapping of settings')
