@@ -22,13 +22,16 @@ SHORT_TIMEOUT = 900.0
 KNOWN = {
     'lowerlimb-disturbance': 'controller C (S0 = 300 N*m/rad) drives the ankle to its limit '
                              'under the 10 N*m disturbance in simulation (A and B hold)',
+    'arm-reaching': 'inertial and non-inertial internal models give the same hand error in '
+                    'simulation (4.74 vs 4.72 mm full; gamma 50: 4.72 vs 4.66 mm); the '
+                    'earlier pass came from a task error that paired each target with the '
+                    'previous state',
 }
 
 
 #: Short variants CI runs (one or more per seed, the quickest); every other short variant
 #: is marked slow and runs on demand with `pytest -m slow tests/bringup`, so that the whole
 #: CI stays well inside 30 minutes on a 2-core machine.
-# arm-reaching's short variant is out: its margin (0.79 vs 0.82 mm) flipped in one CI run.
 CI_SHORT = {'elbow-impedance', 'rehabroby-dob', 'lowerlimb-impact'}
 
 
