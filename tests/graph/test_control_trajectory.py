@@ -35,8 +35,8 @@ def test_targets_answer_each_state_and_follow_the_services(graph: Graph, ros: Ro
     plant.run(0.1)
     # Before the start: inactive, holding the current position, same stamp as the state.
     assert not any(plant.log.active) and plant.log.target[-1][0] == 0.2
-    assert ros.call(Trigger, 'start').success
-    assert not ros.call(Trigger, 'resume').success
+    assert ros.call(Trigger, 'trajectory/start').success
+    assert not ros.call(Trigger, 'trajectory/resume').success
     plant.run(0.5)
     active = [i for i, a in enumerate(plant.log.active) if a]
     t0 = plant.log.t[active[0]]
@@ -46,15 +46,15 @@ def test_targets_answer_each_state_and_follow_the_services(graph: Graph, ros: Ro
     expected = 0.2 + 1.0 * (10 * tau**3 - 15 * tau**4 + 6 * tau**5)
     assert plant.log.target[i][0] == np.float64(expected) or math.isclose(
         plant.log.target[i][0], expected, abs_tol=1e-12)
-    assert ros.call(Trigger, 'pause').success
+    assert ros.call(Trigger, 'trajectory/pause').success
     plant.run(0.2)
     held = plant.log.target[-1][0]
     assert not plant.log.active[-1] and all(t[0] == held for t in plant.log.target[-50:])
-    assert ros.call(Trigger, 'resume').success
+    assert ros.call(Trigger, 'trajectory/resume').success
     plant.run(0.02)
     # Resumed where it paused (the paused time does not count).
     assert plant.log.active[-1]
-    assert ros.call(Trigger, 'stop').success
+    assert ros.call(Trigger, 'trajectory/stop').success
     plant.run(0.02)
     assert not plant.log.active[-1]
 
@@ -102,7 +102,7 @@ def test_teach_in_save_and_load(graph: Graph, ros: RosClient, tmp_path: Path) ->
     assert ros.call(PathFile, 'load_path', PathFile.Request(path=str(path))).success
     # The taught path runs: back and forth between the two points at 0.5 rad/s.
     plant.q = np.array([0.1, 1.0, 0.0])
-    assert ros.call(Trigger, 'start').success
+    assert ros.call(Trigger, 'trajectory/start').success
     plant.run(0.5)
     active = [t for t, a in zip(plant.log.target, plant.log.active, strict=True) if a]
     assert active and np.allclose(active[0], [0.1, 1.0, 0.0], atol=0.01)
@@ -115,7 +115,7 @@ def test_notes_stream_on_the_robot_clock(graph: Graph, ros: RosClient) -> None:
     notes = ros.collector(NoteArray, contract.NOTES, contract.status_qos())
     plant = plant_for(ros, ['index', 'middle'], [0.0, 0.0])
     plant.run(0.02)
-    assert ros.call(Trigger, 'start').success
+    assert ros.call(Trigger, 'trajectory/start').success
     plant.run(0.3)
     ros.spin_until(lambda: bool(notes), timeouts.MESSAGE, 'a NoteArray')
     first = next(i for i, a in enumerate(plant.log.active) if a)

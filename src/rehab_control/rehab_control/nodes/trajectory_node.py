@@ -2,7 +2,9 @@
 
 Its time base is the robot clock: session time = robot_state stamp - start stamp - time spent
 paused, so lock-step runs are deterministic. While the exercise runs (supervisor RUNNING or
-ASSISTING, or the ``start`` / ``resume`` services) the target comes from the generator of
+ASSISTING, or the node's own ``~/start`` / ``~/resume`` services, e.g.
+``/trajectory/start``: private, since the session-level ``pause`` / ``resume`` belong to the
+supervisor) the target comes from the generator of
 ``kind``; otherwise it holds the current position (``active = false``), the pause position
 while paused, and the generator's end after it finished (``progress = 1``).
 
