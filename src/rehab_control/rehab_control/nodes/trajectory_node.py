@@ -270,8 +270,8 @@ class TrajectoryNode(Node):
         self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state, qos)
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())
-        for name, cb in (('start', self._srv_start), ('pause', self._srv_pause),
-                         ('resume', self._srv_resume), ('stop', self._srv_stop)):
+        for name, cb in (('~/start', self._srv_start), ('~/pause', self._srv_pause),
+                         ('~/resume', self._srv_resume), ('~/stop', self._srv_stop)):
             self.create_service(Trigger, name, cb)
         self.create_service(TeachPoint, 'teach_point', self._srv_teach)
         self.create_service(PathFile, 'save_path', self._srv_save)
