@@ -20,8 +20,6 @@ SHORT_TIMEOUT = 900.0
 #: Protocols whose expected outcome does not hold yet because of a node's behaviour (not
 #: the runner's): xfail with the reason, so the run still shows what happens.
 KNOWN = {
-    'lowerlimb-disturbance': 'controller C (S0 = 300 N*m/rad) drives the ankle to its limit '
-                             'under the 10 N*m disturbance in simulation (A and B hold)',
     'arm-reaching': 'inertial and non-inertial internal models give the same hand error in '
                     'simulation (4.74 vs 4.72 mm full; gamma 50: 4.72 vs 4.66 mm); the '
                     'earlier pass came from a task error that paired each target with the '

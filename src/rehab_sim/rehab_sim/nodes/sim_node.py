@@ -95,6 +95,10 @@ class SimNodeConfig:
         'description': 'seed of the sensor noise', 'range': (0, 2 ** 31 - 1)})
     disturbance: str = field(default='', metadata={
         'description': 'YAML list of scheduled disturbances (core/disturbances.py)'})
+    disturbance_clock: str = field(default='session', metadata={
+        'description': "time base of the disturbance schedule: 'session' (start counts from "
+                       "the supervisor's first RUNNING, the exercise start) or 'sim' (from "
+                       "tick 0)"})
     safe_damping_gain: float = field(default=0.5, metadata={
         'description': 'safe damping b = gain * effort_limit / velocity_limit',
         'range': (0.0, 10.0)})
@@ -168,6 +172,11 @@ class SimNode(Node):
                 lengths=tuple(sorted(lengths.items())),
                 initial_position=cfg.initial_position)
             self.sim = Simulator(self.robot, sim_cfg, None, cfg.disturbance)
+            if cfg.disturbance_clock not in ('session', 'sim'):
+                raise SimConfigError("disturbance_clock must be 'session' or 'sim', got "
+                                     f'{cfg.disturbance_clock!r}')
+            if cfg.disturbance_clock == 'session':
+                self.sim.disturbances.wait_for_origin()
             self.sim.set_patient(self._make_patient(cfg.patient, cfg.patient_seed,
                                                     cfg.patient_overrides))
         except (SimConfigError, DisturbanceError, PatientError) as exc:
@@ -274,6 +283,16 @@ class SimNode(Node):
         if active != self.sim.estop:
             self.get_logger().warning(f'supervisor e-stop {"on" if active else "off"}')
         self.sim.set_estop(active)
+        if msg.state == SessionState.STATE_RUNNING and self.sim.disturbances.origin is None:
+            # The supervisor stamps on the robot clock in lock-step (the transition's tick);
+            # in real time its stamp is wall time, so the current sim time is used instead.
+            stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            now = float(self.sim.state.time)
+            origin = stamp if 0.0 < stamp <= now else now
+            self.sim.disturbances.set_origin(origin)
+            if self.sim.disturbances.scheduled:
+                self.get_logger().info(
+                    f'disturbance schedule starts at sim time {origin:.3f} s (session start)')
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.sim.reset()
