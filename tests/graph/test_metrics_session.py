@@ -102,4 +102,8 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
     # The robot leads a healthy passive arm: P close to 1, error of a few degrees at most.
     assert 0.9 < m['motor_function_index.elbow'] <= 1.0 + 1e-9
     assert m['position_error_max_deg.elbow'] < 6.0
-    assert any(p.scope == Metrics.SCOPE_PERIODIC for p in periodic)
+    # PERIODIC snapshots come from a 1 s timer on the sim clock; the clock keeps running
+    # after DONE (the controller still answers), so wait for one instead of assuming it
+    # already came while the session ran on a loaded machine.
+    ros.spin_until(lambda: any(p.scope == Metrics.SCOPE_PERIODIC for p in periodic),
+                   timeouts.MESSAGE, 'a PERIODIC metrics message')

@@ -518,9 +518,12 @@ def main(args: list[str] | None = None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:  # noqa: BLE001 - report and exit non-zero; nothing physical is left on
-        import traceback
-        traceback.print_exc()
-        code = 1
+        if rclpy.ok():
+            import traceback
+            traceback.print_exc()
+            code = 1
+        # else: SIGINT shut the context down under a publish (rclpy's own handler runs
+        # before the KeyboardInterrupt reaches the loop): that is a clean stop.
     finally:
         if node is not None:
             node.destroy_node()
