@@ -77,7 +77,8 @@ class SupervisorNode(Node):
         self.stale_timeout = float(declare_value(
             self, 'stale_timeout', 0.2, 'real-time: max wall age of robot_state/command, s'))
         self.lockstep_stale_timeout = float(declare_value(
-            self, 'lockstep_stale_timeout', 2.0, 'lock-step: max wall age of data, s'))
+            self, 'lockstep_stale_timeout', 5.0, 'lock-step: max wall age of data, s (sim time '
+            'stands still meanwhile; a loaded 2-core machine stalls for over 2 s)'))
         self.dead_confirm = float(declare_value(
             self, 'dead_confirm', 0.05, 'real-time: lost liveliness counts once the data is '
             'this old, s (lock-step: lockstep_stale_timeout)'))
