@@ -24,10 +24,11 @@ sim:
   initial_position: [0.0, 1.607, 0.785]
   # A short hard blow at the foot, as joint torques (N*m): the knee is driven into its
   # 20 N*m limit; short enough that no joint exceeds the supervisor's velocity limits
-  # (1.1 x 3 / 4 / 5 rad/s), which would rightly e-stop the robot.
+  # (1.1 x 3 / 4 / 5 rad/s), which would rightly e-stop the robot (a 30 N*m knee blow
+  # reached 4.43 rad/s against the knee's 4.4 in one CI run: 25 N*m leaves a margin).
   disturbance:
     - {type: impulse, joint: hip, magnitude: 60.0, start: 6.0, duration: 0.02}
-    - {type: impulse, joint: knee, magnitude: 30.0, start: 6.0, duration: 0.02}
+    - {type: impulse, joint: knee, magnitude: 25.0, start: 6.0, duration: 0.02}
 trials:
   duration: 10.0
   settle: 0.0
