@@ -78,6 +78,32 @@ def test_watchdog_safe_damping_after_timeout() -> None:
     assert np.abs(st.effort) == pytest.approx(b * np.abs(st.velocity), rel=0.1)
 
 
+def test_watchdog_reported_while_a_rejection_holds_safe_damping() -> None:
+    """A lagging controller's last (stale, rejected) command, then silence: the state must
+    still say WATCHDOG once no command has been accepted for watchdog_timeout."""
+    sim = Simulator('elbow', SimConfig(watchdog_timeout=0.01, initial_position=(1.0,)))
+    assert _cmd(sim, 0.5) is None
+    accepted = sim.tick
+    for _ in range(3):
+        sim.step()
+    late = sim.submit_command(accepted - 1, sim.robot.joint_names, [0.5])
+    assert late is RejectReason.STALE
+    ticks = 0
+    while not sim.state.status & Status.WATCHDOG:
+        st = sim.step()
+        ticks += 1
+        assert ticks < 100
+        assert st.status & Status.REJECTED_COMMAND     # safe damping all along
+    # last accepted command at `accepted`; stale once more than 10 ticks old
+    assert sim.state.tick - accepted == 12
+    assert sim.state.status & Status.REJECTED_COMMAND
+    assert sim.state.watchdog_trips == 1
+    assert _cmd(sim, 0.2) is None                     # a fresh command clears both
+    st = sim.step()
+    assert not st.status & (Status.WATCHDOG | Status.REJECTED_COMMAND)
+    assert st.effort[0] == pytest.approx(0.2)
+
+
 def test_estop_forces_safe_damping() -> None:
     sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
     sim.set_estop(True)

@@ -54,6 +54,25 @@ def control_qos(depth: int = 1000) -> QoSProfile:
     )
 
 
+#: Reader history of the loop's robot_state subscriptions (controller, trajectory).
+LATEST_STATE_DEPTH = 1
+
+
+def latest_state_qos() -> QoSProfile:
+    """QoS of a robot_state reader that must act on the newest state only.
+
+    The controller and the trajectory node answer states; an answer to an old state is
+    useless (the driver rejects a command older than its watchdog as stale), and a deep
+    reader history lets a starved reader work through a backlog of old states, so its
+    latency grows to the depth of the queue (measured: p99 about 1 s with 1000 samples).
+    Keep-last 1 drops the states it can no longer answer in time. Otherwise it is
+    :func:`control_qos` (reliable: lock-step has a single state outstanding per tick, which
+    a reliable keep-last-1 reader never loses; same liveliness lease). Writers and every
+    other reader (supervisor, metrics, recorder, commands) keep the deep history.
+    """
+    return control_qos(depth=LATEST_STATE_DEPTH)
+
+
 def latched_qos() -> QoSProfile:
     """QoS of state that late joiners must see at once (supervisor/state, session metadata)."""
     return QoSProfile(

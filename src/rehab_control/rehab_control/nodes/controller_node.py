@@ -133,7 +133,9 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(EffortCommand, contract.EFFORT_COMMAND, qos)
         self.status_pub = self.create_publisher(ControllerStatus, contract.CONTROLLER_STATUS,
                                                 contract.status_qos())
-        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state, qos)
+        # Newest state only: never a backlog of states too old to answer.
+        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
+                                 contract.latest_state_qos())
         self.create_subscription(Target, contract.TARGET, self._on_target, qos)
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())

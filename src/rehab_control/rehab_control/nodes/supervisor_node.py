@@ -4,7 +4,12 @@ Wraps :class:`rehab_control.core.supervisor.Supervisor`. Session logic runs on t
 clock (robot_state stamps); the watchdogs run on a monotonic wall clock:
 
 * robot_state / effort_command liveliness (contract.control_qos, 200 ms lease) and
-  publisher counts: a publisher that was there and is gone -> ESTOP;
+  publisher counts: a publisher that was alive and lost its lease or left the graph, once
+  its data confirms the silence -> ESTOP. A publisher not yet discovered, or discovered
+  but whose liveliness has not been asserted yet, is "not yet alive": it keeps the
+  supervisor out of READY (and a start is refused with that reason), it is never
+  reported as lost. READY and start_session apply the same rules as a running session, so
+  READY means a start would be accepted now;
 * staleness: no robot_state (or no effort_command while robot_state flows) for
   ``stale_timeout`` (real-time) or ``lockstep_stale_timeout`` (lock-step, where the sim may
   legitimately wait for a slow node; the liveliness lease still catches a dead process
@@ -119,13 +124,24 @@ class SupervisorNode(Node):
         self.states: OrderedDict[tuple[int, int], convert.RobotSample] = OrderedDict()
         self.targets: OrderedDict[tuple[int, int], convert.TargetSample] = OrderedDict()
         self.seen_active_target = False
-        self.alive: dict[str, int] = {'robot_state': 0, 'effort_command': 0}
-        self.ever_alive: dict[str, bool] = {'robot_state': False, 'effort_command': False}
+        topics = ('robot_state', 'effort_command')
+        # Per control topic: alive_count of the last liveliness event, whether liveliness
+        # was ever asserted (a publisher never alive is "not yet alive", never "lost"),
+        # whether a publisher is in the graph, and a loss awaiting confirmation by the data.
+        self.alive: dict[str, int] = dict.fromkeys(topics, 0)
+        self.ever_alive: dict[str, bool] = dict.fromkeys(topics, False)
+        self.discovered: dict[str, bool] = dict.fromkeys(topics, False)
         self.suspect: dict[str, str] = {}
         self.rejected = 0
         self.last_publish_wall = 0.0
         self.last_diag_wall = 0.0
         self.last_estop_wall: float | None = None
+        # After a reset of our e-stop the driver keeps reporting STATUS_ESTOP until it has
+        # seen the new state (and states from before it saw our e-stop, without the bit,
+        # may still be in flight): that echo is not a new e-stop. It is ignored until this
+        # monotonic time, one staleness bound after the reset; a driver still e-stopped
+        # after it (its own e-stop, e.g. a hardware button) latches ESTOP again.
+        self.echo_until: float | None = None
 
         qos = contract.control_qos()
         self.state_pub = self.create_publisher(SessionState, contract.SUPERVISOR_STATE,
@@ -211,23 +227,38 @@ class SupervisorNode(Node):
         before = self.alive[topic]
         self.alive[topic] = alive
         if alive > 0:
+            if not self.ever_alive[topic]:
+                self.get_logger().info(f'{topic} publisher alive')
             self.ever_alive[topic] = True
+            self.discovered[topic] = True
+            if topic in self.suspect:
+                self.get_logger().info(f'{topic} publisher alive again')
             self.suspect.pop(topic, None)
-        elif before > 0:
+        elif before > 0 and self.ever_alive[topic]:
+            # Only a publisher seen alive can be lost; a not-alive event for one that never
+            # asserted its liveliness (still starting up) leaves it "not yet alive".
             lost = 'lost liveliness' if int(info.not_alive_count) > 0 else 'left the graph'
             self.suspect[topic] = f'{topic} publisher {lost} (node died or hung)'
             self.get_logger().warning(self.suspect[topic])
             self._confirm_dead(time.monotonic())
 
+    def _confirm_window(self) -> float:
+        """How long a lost publisher's data must be silent before the loss counts, s.
+
+        Lock-step: the loop legitimately stalls while a node is slow, so only the long
+        staleness bound confirms (the sim's own watchdog holds safe torque meanwhile);
+        real-time: a short silence (a killed process is silent, a starved one usually not).
+        """
+        return self.lockstep_stale_timeout if self.lockstep else self.dead_confirm
+
+    def _confirmed(self, topic: str, now: float) -> bool:
+        return topic in self.suspect and self.watchdog.age(topic, now) > self._confirm_window()
+
     def _confirm_dead(self, now: float) -> None:
         if self.sup.state not in _ACTIVE:
             return
-        # Lock-step: the loop legitimately stalls while a node is slow, so a lost lease is
-        # confirmed only by the long staleness bound (the sim's own watchdog holds safe
-        # torque meanwhile); real-time: by a short silence.
-        confirm = self.lockstep_stale_timeout if self.lockstep else self.dead_confirm
         for topic, reason in list(self.suspect.items()):
-            if self.watchdog.age(topic, now) > confirm:
+            if self._confirmed(topic, now):
                 self._estop(reason)
                 self.suspect.pop(topic, None)
 
@@ -249,7 +280,11 @@ class SupervisorNode(Node):
             self._event(Event.FAULT, 'driver reports STATUS_FAULT')
             return
         if sample.status & RobotState.STATUS_ESTOP:
-            self._estop('driver reports STATUS_ESTOP')
+            if self.echo_until is not None and now < self.echo_until:
+                pass   # the driver still obeys our own e-stop, which the reset just released
+            else:
+                self.echo_until = None
+                self._estop('driver reports STATUS_ESTOP')
         problems = check_limits(self.limits, sample.position, sample.velocity, sample.effort)
         problems += check_interaction(self.limits, sample.interaction)
         if problems:
@@ -313,12 +348,16 @@ class SupervisorNode(Node):
         for topic in ('robot_state', 'effort_command'):
             count = self.count_publishers(topic)
             if count > 0:
-                self.ever_alive[topic] = True
+                self.discovered[topic] = True
                 if 'disappeared' in self.suspect.get(topic, ''):
                     self.suspect.pop(topic)
-            elif self.ever_alive[topic]:
+            elif self.discovered[topic]:
+                self.discovered[topic] = False
+                if self.ever_alive[topic]:
+                    self.suspect[topic] = f'{topic} publisher disappeared from the graph'
+                # A publisher that comes back must assert its liveliness again.
                 self.ever_alive[topic] = False
-                self.suspect[topic] = f'{topic} publisher disappeared from the graph'
+                self.alive[topic] = 0
         if self.sup.state in _ACTIVE:
             stale = self.watchdog.stale(now)
             if stale:
@@ -329,21 +368,46 @@ class SupervisorNode(Node):
         if now - self.last_diag_wall >= 1.0:
             self._publish_diagnostics(now)
 
+    def _publisher_problem(self, topic: str, now: float, required: bool = True) -> str:
+        """Why the publisher of ``topic`` is not fit for a session ('' = it is).
+
+        The rules of a running session: a lost lease counts once the data confirms it
+        (:meth:`_confirm_window`); until then the publisher, whose data still flows, is fit.
+        A publisher that is not ``required`` only blocks when it was lost.
+        """
+        if self._confirmed(topic, now):
+            age = self.watchdog.age(topic, now)
+            return f'{self.suspect[topic]}, no data for {age:.3f} s'
+        if not required:
+            return ''
+        if self.count_publishers(topic) == 0:
+            return f'{topic} publisher not discovered yet'
+        if not self.ever_alive[topic]:
+            return f'{topic} publisher discovered but not alive yet (liveliness not asserted)'
+        return ''
+
     def _control_alive(self, now: float) -> str:
-        """Why the control loop is not fit to start a session ('' = it is)."""
-        if self.suspect:
-            return '; '.join(self.suspect.values())
+        """Why the control loop is not fit to start a session ('' = it is).
+
+        READY is entered only when this is '' and start_session checks it again, so READY
+        means that a start would be accepted now: callers wait for READY, not retry.
+        """
+        problems = [p for p in (
+            self._publisher_problem('robot_state', now),
+            self._publisher_problem('effort_command', now, self.require_controller)) if p]
+        if problems:
+            return '; '.join(problems)
         if not self._fresh(now):
             return 'no fresh robot_state'
-        if self.require_controller and (
-                self.count_publishers(contract.EFFORT_COMMAND) == 0
-                or self.watchdog.age('effort_command', now) > 1.0):
+        if self.require_controller and not self._fresh(now, 'effort_command'):
+            # The staleness bound of a running session (it was 1 s: READY, then an e-stop
+            # on stale data right after the start).
             return 'no controller answering (effort_command)'
         return ''
 
-    def _fresh(self, now: float) -> bool:
+    def _fresh(self, now: float, topic: str = 'robot_state') -> bool:
         limit = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
-        return self.watchdog.age('robot_state', now) <= limit
+        return self.watchdog.age(topic, now) <= limit
 
     def _auto_transitions(self, now: float) -> None:
         s = self.sup
@@ -365,6 +429,7 @@ class SupervisorNode(Node):
                   'assistance_time': f'{s.current_assistance_time(self._t()):.3f}',
                   'robot_state_age': f'{self.watchdog.age("robot_state", now):.3f}',
                   'effort_command_age': f'{self.watchdog.age("effort_command", now):.3f}',
+                  'start_blocked_by': self._control_alive(now) or 'nothing',
                   'rejected_messages': self.rejected,
                   'time_model': 'lock-step' if self.lockstep else 'real-time'}
         arr = DiagnosticArray()
@@ -404,6 +469,9 @@ class SupervisorNode(Node):
                  if self.last_state is not None else float('inf'))
         tr = self.sup.request_reset(self._t(), speed, 'reset requested (service)')
         self._log(tr)
+        if tr.accepted and tr.source in _SAFE:
+            self.echo_until = now + (self.lockstep_stale_timeout if self.lockstep
+                                     else self.stale_timeout)
         if tr.accepted:
             self.seen_active_target = False
         return self._reply(res, tr)
@@ -444,9 +512,12 @@ class SupervisorNode(Node):
             self.session = {'session_id': req.session_id, 'protocol': req.protocol,
                             'subject_id': req.subject_id, 'trial': int(req.trial)}
             self.seen_active_target = False
-        return self._reply(res, self._event(
+        res = self._reply(res, self._event(
             Event.START, f'session {req.session_id!r} trial {req.trial} started in mode '
             f'{mode.name}', mode))
+        if not res.success and why and self.sup.state in (State.IDLE, State.INITIALIZING):
+            res.message += f' (not ready yet: {why})'   # what READY still waits for
+        return res
 
 
 def main(args: list[str] | None = None) -> int:

@@ -267,7 +267,9 @@ class TrajectoryNode(Node):
         qos = contract.control_qos()
         self.pub = self.create_publisher(Target, contract.TARGET, qos)
         self.notes_pub = self.create_publisher(NoteArray, contract.NOTES, contract.status_qos())
-        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state, qos)
+        # Newest state only: never a backlog of states too old to answer.
+        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
+                                 contract.latest_state_qos())
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())
         for name, cb in (('~/start', self._srv_start), ('~/pause', self._srv_pause),

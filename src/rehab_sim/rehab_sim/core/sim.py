@@ -9,7 +9,8 @@ steps of ``physics_dt``:
 1. choose the effort source, in order of precedence:
    fault -> zero effort (torque off); e-stop -> safe damping; last command rejected -> safe
    damping; no accepted command, or the last one older than ``watchdog_timeout`` -> safe
-   damping (watchdog); otherwise hold the last accepted command.
+   damping (watchdog; reported also while a rejection holds safe damping); otherwise hold
+   the last accepted command.
    Safe damping is ``tau = -b q'`` with ``b = safe_damping_gain * effort_limit /
    velocity_limit`` per joint, clipped at the effort limit.
 2. every physics step apply the driver's limits to that effort (:meth:`Simulator.limit`):
@@ -827,12 +828,16 @@ class Simulator:
         elif self._estop:
             mode = 'safe'
             status |= Status.ESTOP
-        elif self._rejected_latch:
+        elif self._rejected_latch or stale:
+            # Both give safe damping; both are reported. A rejection latch must not hide
+            # the watchdog: once no command has been accepted for watchdog_timeout (e.g. a
+            # lagging controller whose last, stale command was rejected, then died), the
+            # state says so.
             mode = 'safe'
-            status |= Status.REJECTED_COMMAND
-        elif stale:
-            mode = 'safe'
-            status |= Status.WATCHDOG
+            if self._rejected_latch:
+                status |= Status.REJECTED_COMMAND
+            if stale:
+                status |= Status.WATCHDOG
         else:
             mode = 'cmd'
         watchdog_now = bool(status & Status.WATCHDOG)

@@ -14,8 +14,17 @@ Time model (parameter ``mode``):
   answer arrives, state 0 is re-published every ``lockstep_timeout`` without stepping, so
   a session starts at tick 0 whenever the controller comes up (deterministic). With
   ``wait_for_controller:=false`` the sim instead ticks at the real-time pace with safe
-  torque while no ``effort_command`` publisher exists. While no controller publisher
-  exists after the start, ticks are paced at real time (no busy loop, no misses counted).
+  torque while no ``effort_command`` publisher exists. While nobody is expected to answer
+  after the start, ticks are paced at real time (no busy loop, no misses counted).
+  A tick waits for the controller while an ``effort_command`` publisher is matched and it
+  either answered the previous tick or its liveliness lease (``contract.control_qos``)
+  holds. A killed controller stays in the graph for seconds, but it costs one lock-step
+  miss only: by the end of that wait its lease has expired, so the following ticks are
+  paced and the sim-time watchdog brings safe torque ``watchdog_timeout`` later on the
+  wall clock too, instead of one tick per ``lockstep_timeout`` (13 x 0.5 s for a 12 ms
+  watchdog at 1 kHz). A live controller that keeps answering is always waited for, even
+  if a loaded machine lets its lease lapse for a moment, so runs stay deterministic. The
+  ``target`` writer is expected by the same rule.
 * ``realtime``: a paced loop on the wall clock at the control rate (spin the executor until
   ~0.3 ms before the deadline, then spin on ``time.monotonic_ns``); the last command is
   held; a tick whose answer to the previous state is missing while a controller is present,
@@ -38,6 +47,7 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -195,10 +205,17 @@ class SimNode(Node):
         self.pub_clock = (self.create_publisher(Clock, contract.CLOCK,
                                                 contract.clock_publisher_qos())
                           if self.lockstep else None)
-        self.sub_cmd = self.create_subscription(EffortCommand, contract.EFFORT_COMMAND,
-                                                self._on_command, qos)
-        self.sub_target = self.create_subscription(Target, contract.TARGET, self._on_target,
-                                                   qos)
+        # Liveliness of the writers each lock-step tick waits for: None until the first
+        # event (a matched writer is then trusted), else the alive count of the last event.
+        self._writers_alive: dict[str, int | None] = {'command': None, 'target': None}
+        self.sub_cmd = self.create_subscription(
+            EffortCommand, contract.EFFORT_COMMAND, self._on_command, qos,
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=lambda info: self._on_liveliness('command', info)))
+        self.sub_target = self.create_subscription(
+            Target, contract.TARGET, self._on_target, qos,
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=lambda info: self._on_liveliness('target', info)))
         self.create_subscription(Disturbance, contract.DISTURBANCE, self._on_disturbance,
                                  contract.status_qos())
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
@@ -277,6 +294,16 @@ class SimNode(Node):
             self.sim.hold_disturbance(names, effort)
         except (MessageError, SimConfigError, DisturbanceError) as exc:
             self.get_logger().warning(f'disturbance ignored: {exc}')
+
+    def _on_liveliness(self, writer: str, info: Any) -> None:
+        alive = int(info.alive_count)
+        before = self._writers_alive[writer]
+        self._writers_alive[writer] = alive
+        if alive == 0 and (before or 0) > 0:
+            self.get_logger().warning(
+                f'{writer} publisher lost liveliness: not waited for once it misses a tick')
+        elif alive > 0 and before == 0:
+            self.get_logger().info(f'{writer} publisher alive again')
 
     def _on_supervisor(self, msg: SessionState) -> None:
         active = msg.state in (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
@@ -370,8 +397,17 @@ class SimNode(Node):
         self.pub_diag.publish(arr)
 
     # -------------------------------------------------------------------------------- loop
+    def _writer_live(self, writer: str, sub: Any) -> bool:
+        """A matched publisher whose liveliness lease has not expired."""
+        return sub.get_publisher_count() > 0 and self._writers_alive[writer] != 0
+
     def _controller_present(self) -> bool:
-        return self.sub_cmd.get_publisher_count() > 0
+        return self._writer_live('command', self.sub_cmd)
+
+    def _expected(self, writer: str, sub: Any, answered_previous: bool) -> bool:
+        """Lock-step: wait for ``writer`` on this tick (see the module docstring)?"""
+        return sub.get_publisher_count() > 0 and (
+            answered_previous or self._writers_alive[writer] != 0)
 
     def _spin_until(self, executor: Any, done: Any, deadline_ns: int) -> bool:
         """Spin callbacks until ``done()`` or the monotonic deadline; True if done."""
@@ -418,12 +454,15 @@ class SimNode(Node):
         else:
             self._run_realtime(executor)
 
-    def _answered(self, tick: int) -> bool:
+    def _answered(self, tick: int, need_target: bool | None = None) -> bool:
+        """The command for ``tick`` is in, and its target when one is expected (default:
+        while targets have been seen and a target publisher exists)."""
         if self._answered_tick != tick:
             return False
-        if self._target_seen and self.sub_target.get_publisher_count() > 0:
-            return self._target_stamp_ns == convert.tick_stamp_ns(tick, self.period_ns)
-        return True
+        if need_target is None:
+            need_target = self._target_seen and self.sub_target.get_publisher_count() > 0
+        return not need_target or (
+            self._target_stamp_ns == convert.tick_stamp_ns(tick, self.period_ns))
 
     def _run_lockstep(self, executor: Any) -> None:
         timeout_ns = int(self.cfg.lockstep_timeout * 1e9)
@@ -446,10 +485,14 @@ class SimNode(Node):
                         self._publish(self.sim.state)
                     continue
                 self._started = True
-            elif self._controller_present():
+            elif self._expected('command', self.sub_cmd, self._answered_tick == k - 1):
                 self._started = True
-                ok = self._spin_until(executor, lambda k=k: self._answered(k),
-                                      time.monotonic_ns() + timeout_ns)
+                previous_target = convert.tick_stamp_ns(k - 1, self.period_ns)
+                need_target = self._target_seen and self._expected(
+                    'target', self.sub_target, self._target_stamp_ns == previous_target)
+                ok = self._spin_until(
+                    executor, lambda k=k, t=need_target: self._answered(k, t),
+                    time.monotonic_ns() + timeout_ns)
                 if self._reset_pending:
                     continue
                 missed = not ok
