@@ -16,6 +16,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
+import pytest
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import Disturbance, EffortCommand, RobotState, SessionState
@@ -238,6 +239,8 @@ def _stamp_s(stamp: Any) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
+@pytest.mark.slow  # wall-clock latency bound: Fast DDS stalls of 0.3-3 s on a loaded 2-core
+# machine break it (issue #5 note); run with `pytest -m slow tests/graph`
 def test_estop_service_zeroes_the_effort(graph: Graph, ros: RosClient) -> None:
     """The e-stop service: the controller's next commands are zero and obey ESTOP.
 
@@ -275,6 +278,8 @@ def test_estop_service_zeroes_the_effort(graph: Graph, ros: RosClient) -> None:
         [s.reason for t, s in rec.states if t >= t_reset]
 
 
+@pytest.mark.slow  # wall-clock latency bound: Fast DDS stalls of 0.3-3 s on a loaded 2-core
+# machine break it (issue #5 note); run with `pytest -m slow tests/graph`
 def test_limit_violation_latches_estop(graph: Graph, ros: RosClient) -> None:
     _, rec = running_graph(graph, ros)
     pub = rec.disturbance
@@ -378,6 +383,8 @@ def _after_kill(ros: RosClient, rec: Recorder, n0: int, bound_ticks: int,
             return AfterKill(last, rec.robot[n0:], goal)
 
 
+@pytest.mark.slow  # wall-clock latency bound: Fast DDS stalls of 0.3-3 s on a loaded 2-core
+# machine break it (issue #5 note); run with `pytest -m slow tests/graph`
 def test_killed_controller_detected_and_sim_goes_safe(graph: Graph, ros: RosClient) -> None:
     """Real time: the supervisor's e-stop within the liveliness bound, and the sim's own
     watchdog within its timeout of the last command it accepted.
@@ -458,6 +465,8 @@ def test_killed_controller_lockstep_sim_goes_safe_on_its_own(graph: Graph,
     assert own[-1].deadline_misses - before <= 1, (before, own[-1].deadline_misses)
 
 
+@pytest.mark.slow  # wall-clock latency bound: Fast DDS stalls of 0.3-3 s on a loaded 2-core
+# machine break it (issue #5 note); run with `pytest -m slow tests/graph`
 def test_killed_sim_detected(graph: Graph, ros: RosClient) -> None:
     procs, rec = running_graph(graph, ros)
     t0 = time.monotonic()

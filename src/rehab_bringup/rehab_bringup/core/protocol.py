@@ -23,7 +23,7 @@ from typing import Any
 from rehab_bringup.core import assertions
 from rehab_bringup.core.yamlsrc import Source, apply_overrides, get_path, load_yaml
 from rehab_bringup.errors import AssertionSyntaxError, ConfigError
-from rehab_sim.core import robots
+from rehab_sim.core.robots import robot_names
 
 __all__ = [
     'Mode',
@@ -111,7 +111,7 @@ ROBOT_KEYS = ('control_rate', 'default_controller', 'gains', 'design', 'limits_m
 
 def known_robots() -> list[str]:
     """The robots the simulator models."""
-    return list(robots.robot_names())
+    return list(robot_names())
 
 
 def load_robots(path: str | Path | None = None) -> dict[str, RobotConfig]:
