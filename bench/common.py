@@ -66,6 +66,17 @@ def result(name: str, value: float | None, unit: str, *, limit: float | None = N
             'target': target, 'met': met}
 
 
+def sleep_until(deadline: float) -> None:
+    """Wait for ``time.monotonic()`` to reach ``deadline`` (s): sleep to within 0.3 ms, then
+    spin, so a paced publisher keeps its period better than ``time.sleep`` alone."""
+    while True:
+        left = deadline - time.monotonic()
+        if left <= 0.0:
+            return
+        if left > 0.0005:
+            time.sleep(left - 0.0003)
+
+
 def percentile(values: Sequence[float], q: float) -> float:
     """Linear-interpolated percentile (numpy's default), nan for an empty sample."""
     if not len(values):

@@ -33,7 +33,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from common import ROOT, Output, percentile  # noqa: E402
+from common import ROOT, Output, percentile, sleep_until  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
 
@@ -72,12 +72,7 @@ def trial(index: int, rate: float, work: Path, rng: random.Random) -> dict[str, 
         k = 0
         while True:
             deadline = t0 + k * period
-            while True:
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    break
-                if left > 0.0005:
-                    time.sleep(left - 0.0003)
+            sleep_until(deadline)
             for pub, data in zip(pubs, payloads, strict=True):
                 pub.publish(data[k % 100])
             k += 1

@@ -54,7 +54,7 @@ from rehab_sim import contract  # noqa: E402
 from tests.support.ros_harness import DomainLease, Graph, RosClient  # noqa: E402
 
 sys.path.insert(0, str(ROOT / 'bench'))
-from common import Output  # noqa: E402
+from common import Output, sleep_until  # noqa: E402
 
 CLK_TCK = os.sysconf('SC_CLK_TCK')
 
@@ -122,12 +122,7 @@ def run_dds(n_topics: int, rate: float, duration: float, work: Path,
         bytes_sent = 0
         for k in range(count):
             deadline = wall0 + k * period
-            while True:
-                left = deadline - time.monotonic()
-                if left <= 0.0:
-                    break
-                if left > 0.0005:
-                    time.sleep(left - 0.0003)
+            sleep_until(deadline)
             for pub, data in zip(pubs, payloads, strict=True):
                 msg = data[k % 100]
                 pub.publish(msg)
