@@ -9,6 +9,7 @@ integrates ``I q'' = tau_robot + tau_patient - B q'`` per joint (semi-implicit E
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -54,6 +55,7 @@ class LockstepPlant:
         self.targets: dict[int, Target] = {}
         self.wait_target = False
         self.wait_command = True
+        self.answered_once = False
         self.log = PlantLog()
         self.pub = ros.node.create_publisher(RobotState, contract.ROBOT_STATE,
                                              contract.control_qos())
@@ -66,10 +68,37 @@ class LockstepPlant:
         return int(round((sec + 1e-9 * nsec) / self.dt))
 
     def _on_cmd(self, msg: EffortCommand) -> None:
-        self.commands[int(msg.tick)] = msg
+        if int(msg.tick) >= self.tick:  # a late duplicate of the handshake is dropped
+            self.commands[int(msg.tick)] = msg
 
     def _on_target(self, msg: Target) -> None:
-        self.targets[self._stamp_tick(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
+        tick = self._stamp_tick(msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if tick >= self.tick:
+            self.targets[tick] = msg
+
+    def _handshake(self, msg: RobotState) -> None:
+        """Publish the first state until every awaited node has answered it.
+
+        Our side seeing a node's reader does not mean that reader has matched our writer
+        yet (discovery is per side), and a volatile reader that matches late never gets
+        the sample. Repeating the first tick is harmless: nodes answer a tick once more.
+        """
+        k = self.tick
+
+        def answered() -> bool:
+            return ((not self.wait_command or k in self.commands)
+                    and (not self.wait_target or k in self.targets))
+
+        deadline = time.monotonic() + timeouts.MESSAGE
+        while not answered():
+            self.pub.publish(msg)
+            try:
+                self.ros.spin_until(answered, timeouts.HANDSHAKE_RESEND, 'first answer')
+            except TimeoutError:
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'timed out after {timeouts.MESSAGE:.1f} s waiting '
+                                       f'for the answers to the first tick {k}') from None
+        self.answered_once = True
 
     def state_message(self, interaction: Sequence[float] | None = None) -> RobotState:
         msg = RobotState()
@@ -88,7 +117,11 @@ class LockstepPlant:
     def step(self, msg: RobotState | None = None) -> EffortCommand:
         """Publish tick k, wait for its command (and target), integrate one step."""
         k = self.tick
-        self.pub.publish(msg if msg is not None else self.state_message())
+        state = msg if msg is not None else self.state_message()
+        if self.answered_once:
+            self.pub.publish(state)
+        else:
+            self._handshake(state)
         if not self.wait_command:
             self.commands[k] = EffortCommand(tick=k, effort=[0.0] * self.n)
         self.ros.spin_until(lambda: k in self.commands, timeouts.MESSAGE,

@@ -119,10 +119,16 @@ def test_relaxed_patient_is_assisted_at_checks_and_returns(graph: Graph, ros: Ro
     # Bumpless: the command never jumps by more than a small fraction of the limit.
     eff = np.array([e[0] for e in plant.log.effort])
     assert np.max(np.abs(np.diff(eff))) < 0.1 * 1.2
-    # While assisting the deviation falls back below epsilon.
-    for _a, b in episodes:
-        i = plant.log.t.index(b)
-        assert abs(plant.log.target[i][0] - plant.log.position[i][0]) < math.radians(1.5)
+    # While assisting the deviation falls back below epsilon: at every return, the robot
+    # state the supervisor judged (its stamp is the tick) is within epsilon in the plant's
+    # own log. An assistance still running when the trajectory ends closes with DONE
+    # instead (how often that happens depends on which states the supervisor sampled).
+    for r in returns:
+        k = int(round(stamp(r) * RATE))
+        assert abs(plant.log.t[k] - k / RATE) < 1e-9
+        dev = abs(plant.log.target[k][0] - plant.log.position[k][0])
+        assert dev < math.radians(1.5) + 1e-3, (stamp(r), dev, r.deviation)
+    assert len(episodes) >= len(returns)
 
 
 def test_following_patient_needs_fewer_assistances(graph: Graph, ros: RosClient) -> None:

@@ -11,3 +11,4 @@ MESSAGE = 10.0           # the next message on a topic that is already flowing
 SERVICE_CALL = 10.0      # a service answers once discovered
 SHUTDOWN = 10.0          # a node exits after SIGINT before it is killed
 SESSION = 240.0          # a shortened protocol run end to end
+HANDSHAKE_RESEND = 0.5   # a lock-step test plant repeats its first state this often
