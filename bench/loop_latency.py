@@ -16,6 +16,9 @@ one after the other, and reports per robot: latency p50 / p99 / p99.9 / max (ms)
 rate (Hz), deadline misses (the answer to tick k not in before tick k + 1 is sent), the share
 of ticks answered within one period and the longest run of consecutive misses.
 
+Peer ``fastpath`` is the same observation of ``fastpath_node`` (the controller stepped
+inside the sim's loop, one process): the in-process fast path beside the DDS loop.
+
 Peer ``sim`` (``--peers ...,sim``) is the real loop: ``sim_node`` in real-time mode and
 ``controller_node``, both subprocesses; this process only observes (RobotState and
 EffortCommand subscriptions). Latency there is the arrival of the EffortCommand here (wall
@@ -174,9 +177,12 @@ def measure(robot: Any, peer: str, duration: float, domain: int, logdir: Path
         stop(proc)
 
 
-def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path
-                ) -> list[dict[str, float]]:
-    """sim_node (real time) + controller_node per robot, all at once; this process observes."""
+def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path,
+                fastpath: bool = False) -> list[dict[str, float]]:
+    """sim_node (real time) + controller_node per robot, all at once; this process observes.
+
+    ``fastpath``: one fastpath_node per robot instead (the controller inside the sim's loop).
+    """
     import rclpy
     from rclpy.experimental import EventsExecutor
 
@@ -187,14 +193,19 @@ def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path
     ns = {r.name: (f'/{r.name}' if len(robots) > 1 else '') for r in robots}
     for r in robots:
         remap = ['-r', f'__ns:={ns[r.name]}'] if ns[r.name] else []
-        procs.append(start([str(VENV_BIN / 'sim_node'), '--ros-args', *remap,
-                            '-p', f'robot:={r.name}', '-p', 'mode:=realtime',
-                            '-p', 'patient:=' + ('arm_healthy' if r.name == 'planar_arm'
-                                                 else 'healthy')],
+        sim_params = ['-p', f'robot:={r.name}', '-p', 'mode:=realtime',
+                      '-p', 'patient:=' + ('arm_healthy' if r.name == 'planar_arm'
+                                           else 'healthy')]
+        ctl_params = ['-p', f'controller:={r.default_controller}']
+        if fastpath:
+            procs.append(start([str(VENV_BIN / 'fastpath_node'), '--ros-args', *remap,
+                                *sim_params, *ctl_params],
+                               domain, logdir / f'{r.name}-fastpath.log'))
+            continue
+        procs.append(start([str(VENV_BIN / 'sim_node'), '--ros-args', *remap, *sim_params],
                            domain, logdir / f'{r.name}-sim.log'))
         procs.append(start([str(VENV_BIN / 'controller_node'), '--ros-args', *remap,
-                            '-p', f'robot:={r.name}',
-                            '-p', f'controller:={r.default_controller}'],
+                            '-p', f'robot:={r.name}', *ctl_params],
                            domain, logdir / f'{r.name}-simctl.log'))
     context = rclpy.Context()
     rclpy.init(context=context, domain_id=domain)
@@ -255,7 +266,9 @@ def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path
             achieved = ((len(ticks) - 1) / ((t_last - t_first) / 1e9)
                         if t_first and t_last and t_last > t_first else float('nan'))
             out.append({
-                'robot': r.name, 'peer': 'sim' if len(robots) == 1 else 'sim-pair',
+                'robot': r.name,
+                'peer': ('fastpath' if fastpath else 'sim') + ('-pair' if len(robots) > 1
+                                                               else ''),
                 'rate_hz': r.control_rate, 'achieved_hz': achieved,
                 'ticks': float(len(ticks)), 'states_seen': float(sum(k in st for k in ticks)),
                 'answered': float(lat.size),
@@ -311,9 +324,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--peers', default='echo,controller',
                     help='per robot, in order: echo (raw DDS ping-pong, the limit), '
                          'controller (controller_node driven from here), sim (sim_node '
-                         'real time + controller_node, observed)')
+                         'real time + controller_node, observed), fastpath (fastpath_node: '
+                         'the controller inside the sim loop, observed)')
     ap.add_argument('--pair', default='', help='two robots run at once (sim + controller '
                     'each, namespaced), e.g. elbow,rehabroby')
+    ap.add_argument('--pair-peers', default='sim',
+                    help='shapes of the --pair run: sim and/or fastpath')
     ap.add_argument('--sim-duration', type=float, default=None,
                     help='seconds per sim run (default: --duration)')
     ap.add_argument('--quick', action='store_true', help='3 s per run')
@@ -338,15 +354,18 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.robots.split(','):
             robot = get_robot(name)
             for peer in args.peers.split(','):
-                if peer == 'sim':
-                    for r in measure_sim([robot], sim_duration, args.domain, Path(tmp)):
+                if peer in ('sim', 'fastpath'):
+                    for r in measure_sim([robot], sim_duration, args.domain, Path(tmp),
+                                         fastpath=peer == 'fastpath'):
                         show(r)
                 else:
                     show(measure(robot, peer, args.duration, args.domain, Path(tmp)))
         if args.pair:
             pair = [get_robot(n) for n in args.pair.split(',')]
-            for r in measure_sim(pair, sim_duration, args.domain, Path(tmp)):
-                show(r)
+            for shape in args.pair_peers.split(','):
+                for r in measure_sim(pair, sim_duration, args.domain, Path(tmp),
+                                     fastpath=shape == 'fastpath'):
+                    show(r)
     load = os.getloadavg()
     print(f'load average during the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')
     _rows(out, results)

@@ -28,6 +28,7 @@ setup(
             'controller_node = rehab_control.nodes.controller_node:main',
             'trajectory_node = rehab_control.nodes.trajectory_node:main',
             'supervisor_node = rehab_control.nodes.supervisor_node:main',
+            'fastpath_node = rehab_control.nodes.fastpath_node:main',
             'rehab-gains = rehab_control.cli.gains:main',
         ],
     },

@@ -68,13 +68,12 @@ class LockstepPlant:
         return int(round((sec + 1e-9 * nsec) / self.dt))
 
     def _on_cmd(self, msg: EffortCommand) -> None:
-        if int(msg.tick) >= self.tick:  # a late duplicate of the handshake is dropped
-            self.commands[int(msg.tick)] = msg
+        # Every command is kept, old ticks too (a stopping controller's last zero command);
+        # a late duplicate answer to the handshake is one stale entry, never read.
+        self.commands[int(msg.tick)] = msg
 
     def _on_target(self, msg: Target) -> None:
-        tick = self._stamp_tick(msg.header.stamp.sec, msg.header.stamp.nanosec)
-        if tick >= self.tick:
-            self.targets[tick] = msg
+        self.targets[self._stamp_tick(msg.header.stamp.sec, msg.header.stamp.nanosec)] = msg
 
     def _handshake(self, msg: RobotState) -> None:
         """Publish the first state until every awaited node has answered it.

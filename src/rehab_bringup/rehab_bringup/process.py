@@ -151,10 +151,15 @@ class ProcessGroup:
     def start(self, spec: NodeSpec, extra_env: Mapping[str, str] | None = None) -> NodeProcess:
         self.log_dir.mkdir(parents=True, exist_ok=True)
         params_file = self.log_dir / f'{spec.name}.params.yaml'
-        params_file.write_text(yaml.safe_dump(
-            {'/**': {'ros__parameters': _plain(spec.parameters)}}, sort_keys=False))
-        cmd = [find_executable(spec.package, spec.executable), '--ros-args',
-               '-r', f'__node:={spec.name}']
+        if spec.nodes:   # several nodes in one process: parameters addressed per node
+            params = {f'/**/{node}': {'ros__parameters': _plain(values)}
+                      for node, values in spec.nodes.items()}
+        else:
+            params = {'/**': {'ros__parameters': _plain(spec.parameters)}}
+        params_file.write_text(yaml.safe_dump(params, sort_keys=False))
+        cmd = [find_executable(spec.package, spec.executable), '--ros-args']
+        if not spec.nodes:
+            cmd += ['-r', f'__node:={spec.name}']
         if self.namespace:
             cmd += ['-r', f'__ns:={self.namespace}']
         cmd += ['--params-file', str(params_file)]

@@ -137,12 +137,14 @@ class Runner:
     def __init__(self, protocol: Protocol, session_dir: Path, *, domain_id: int,
                  namespace: str, lockstep: bool, progress: Progress,
                  abort: threading.Event | None = None,
-                 results: list[dict[str, Any]] | None = None) -> None:
+                 results: list[dict[str, Any]] | None = None,
+                 fast_path: bool = False) -> None:
         self.protocol = protocol
         self.dir = session_dir
         self.domain_id = domain_id
         self.namespace = namespace
         self.lockstep = lockstep
+        self.fast_path = fast_path
         self.progress = progress
         self.session_id = session_dir.name
         self.client: Any = None
@@ -169,7 +171,7 @@ class Runner:
         return trial_graph(trial, lockstep=self.lockstep,
                            bag_dir=str(self.dir / 'bag' / trial.label),
                            session_id=self.session_id, protocol_id=self.protocol.id,
-                           robot_config=self.protocol.robot)
+                           robot_config=self.protocol.robot, fast_path=self.fast_path)
 
     def run_all(self) -> None:
         for trial in self.protocol.trials:
@@ -289,7 +291,7 @@ class Runner:
         c = self.client
         check = self._check_alive
         c.reset_watch(use_clock=self.lockstep)
-        names = {s.name for s in specs}
+        names = {name for s in specs for name in (s.nodes or [s.name])}
         try:
             c.spin_until(lambda: names <= c.node_names(), STARTUP_TIMEOUT,
                          f'nodes {sorted(names)} to appear', check)
@@ -441,7 +443,9 @@ def write_config(path: Path, protocol: Protocol, args: argparse.Namespace, domai
         'source': protocol.path,
         'short': protocol.short,
         'command': ' '.join(sys.argv),
-        'options': {'realtime': bool(args.realtime), 'domain_id': domain_id,
+        'options': {'realtime': bool(args.realtime),
+                    'fast_path': bool(getattr(args, 'fast_path', False)),
+                    'domain_id': domain_id,
                     'namespace': args.namespace or '', 'subjects': args.subjects,
                     'patient': args.patient},
         'configuration': _jsonable(dict(protocol.data)),
@@ -554,6 +558,9 @@ def build_parser() -> argparse.ArgumentParser:
                    'variant: fewer / shorter trials, same assertions')
     p.add_argument('--realtime', action='store_true', help='pace the simulator on the wall '
                    'clock (default: lock-step, deterministic and load independent)')
+    p.add_argument('--fast-path', action='store_true', help='run the controller inside the '
+                   "simulator's process and loop (rehab_control fastpath_node) instead of as "
+                   'its own node: no DDS round trip in the control loop')
     p.add_argument('--subjects', type=int, metavar='N', help='number of virtual subjects '
                    '(overrides patient.subjects)')
     p.add_argument('--patient', metavar='PROFILE', help='virtual patient profile (overrides '
@@ -585,7 +592,7 @@ def list_lines() -> list[str]:
     return lines
 
 
-def plan_text(protocol: Protocol, lockstep: bool) -> str:
+def plan_text(protocol: Protocol, lockstep: bool, fast_path: bool = False) -> str:
     d = protocol.data
     out = [f'protocol  {protocol.id}{" (short)" if protocol.short else ""}: {protocol.title}',
            f'seed      {protocol.seed.get("document")} sec. {protocol.seed.get("section")}: '
@@ -611,7 +618,14 @@ def plan_text(protocol: Protocol, lockstep: bool) -> str:
         out.append(f'graph of trial {protocol.trials[0].label}:')
         for n in trial_graph(protocol.trials[0], lockstep=lockstep, bag_dir='<session>/bag/'
                              + protocol.trials[0].label, robot_config=protocol.robot,
-                             protocol_id=protocol.id):
+                             protocol_id=protocol.id, fast_path=fast_path):
+            if n.nodes:
+                out.append(f'  {n.package} {n.executable} --ros-args (nodes '
+                           f'{", ".join(n.nodes)} in one process)')
+                for node, params in n.nodes.items():
+                    for k, v in params.items():
+                        out.append(f'      {node}.{k}: {json.dumps(v)}')
+                continue
             out.append(f'  {n.package} {n.executable} --ros-args -r __node:={n.name}')
             for k, v in n.parameters.items():
                 out.append(f'      {k}: {json.dumps(v)}')
@@ -651,7 +665,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     lockstep = not args.realtime
     if args.dry_run:
-        print(plan_text(protocol, lockstep))
+        print(plan_text(protocol, lockstep, args.fast_path))
         return 0
     return run(protocol, args, lockstep)
 
@@ -687,7 +701,8 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
     abort = threading.Event()
     results: list[dict[str, Any]] = []
     runners = [Runner(protocol, session_dir, domain_id=ls.domain_id, namespace=ns,
-                      lockstep=lockstep, progress=progress, abort=abort, results=results)
+                      lockstep=lockstep, progress=progress, abort=abort, results=results,
+                      fast_path=args.fast_path)
                for ls in leases]
     runner = runners[0]
     write_config(session_dir / 'config.yaml', protocol, args, lease.domain_id,

@@ -28,6 +28,9 @@ NODE_ROLES: dict[str, tuple[str, str, str]] = {
     'metrics': ('rehab_metrics', 'metrics_node', 'metrics'),
 }
 
+#: The in-process fast path: one process holding the ``sim`` and ``controller`` nodes.
+FASTPATH: tuple[str, str, str] = ('rehab_control', 'fastpath_node', 'fastpath')
+
 #: Wall-time wait (s) of the simulator for each lock-step answer (controller: half of it
 #: for the target): generous, so a loaded machine slows a session down instead of changing it.
 LOCKSTEP_WAIT = 2.0
@@ -47,10 +50,16 @@ class NodeSpec:
     executable: str
     name: str
     parameters: Mapping[str, Any] = field(default_factory=dict)
+    #: A process holding several nodes (the fast path): node name -> its parameters;
+    #: ``parameters`` is then empty and ``name`` only labels the process (no remapping).
+    nodes: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
-        return {'role': self.role, 'package': self.package, 'executable': self.executable,
-                'name': self.name, 'parameters': dict(self.parameters)}
+        out = {'role': self.role, 'package': self.package, 'executable': self.executable,
+               'name': self.name, 'parameters': dict(self.parameters)}
+        if self.nodes:
+            out['nodes'] = {k: dict(v) for k, v in self.nodes.items()}
+        return out
 
 
 def flatten_params(prefix: str, value: Any, out: dict[str, Any]) -> None:
@@ -93,10 +102,13 @@ def _common(lockstep: bool) -> dict[str, Any]:
 
 def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                 session_id: str = '', protocol_id: str = '',
-                robot_config: RobotConfig | None = None) -> list[NodeSpec]:
+                robot_config: RobotConfig | None = None,
+                fast_path: bool = False) -> list[NodeSpec]:
     """Every node of one trial with its parameters, in start order.
 
     ``bag_dir`` empty leaves the recorder out (dry runs, tests of the graph alone).
+    ``fast_path`` puts the controller inside the simulator's process and loop (one
+    ``fastpath_node`` process in place of ``sim_node`` and ``controller_node``).
     """
     cfg = trial.config
     robot = str(cfg['robot'])
@@ -141,10 +153,16 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                 'controller': cfg['controller']['name']}, sort_keys=True)}
         flatten_params('', cfg.get('recorder') or {}, rec)
         nodes.append(_spec('recorder', rec))
-    nodes += [_spec('sim', sim), _spec('supervisor', sup), _spec('trajectory', traj),
-              _spec('controller', ctrl), _spec('metrics', met)]
-    return [NodeSpec(n.role, n.package, n.executable, n.name, _drop_empty(n.parameters))
-            for n in nodes]
+    if fast_path:
+        package, executable, name = FASTPATH
+        nodes += [NodeSpec('fastpath', package, executable, name, {},
+                           {'sim': _drop_empty(sim), 'controller': _drop_empty(ctrl)}),
+                  _spec('supervisor', sup), _spec('trajectory', traj), _spec('metrics', met)]
+    else:
+        nodes += [_spec('sim', sim), _spec('supervisor', sup), _spec('trajectory', traj),
+                  _spec('controller', ctrl), _spec('metrics', met)]
+    return [NodeSpec(n.role, n.package, n.executable, n.name, _drop_empty(n.parameters),
+                     n.nodes) for n in nodes]
 
 
 def _drop_empty(params: Mapping[str, Any]) -> dict[str, Any]:

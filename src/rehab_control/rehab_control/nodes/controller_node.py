@@ -9,6 +9,12 @@ is :mod:`rehab_control.core.modes`; the effort is saturated at the robot's limit
 Parameters: ``robot``, ``controller``, the controller's config as ``gains.<field>``, the mode
 policy as ``modes.<field>``, ``state_file``, ``status_rate``, ``target_timeout``,
 ``blocked_lead`` / ``blocked_lag``. Services: ``reset_adaptation`` (std_srvs/Trigger).
+
+In-process (``direct=True``, used by :mod:`rehab_control.nodes.fastpath_node`): the node
+has no ``robot_state`` or ``target`` subscription; the driver that hosts it feeds targets
+through :meth:`ControllerNode.on_target` and asks for each tick's command with
+:meth:`ControllerNode.answer_direct`. Everything else (parameters, supervisor, notes,
+status, the published ``effort_command`` the rest of the graph records) is the same node.
 """
 
 from __future__ import annotations
@@ -60,8 +66,9 @@ STATE_FILE_VERSION = 1
 class ControllerNode(Node):
     """Thin shell: messages -> ControlInput -> mode policy + core controller -> command."""
 
-    def __init__(self) -> None:
-        super().__init__('controller')
+    def __init__(self, direct: bool = False, **node_kwargs: Any) -> None:
+        super().__init__('controller', **node_kwargs)
+        self.direct = direct
         robot_name = str(declare_value(self, 'robot', 'elbow', 'robot model id'))
         self.spec = load_robot(robot_name)
         name = str(declare_value(self, 'controller', self.spec.default_controller,
@@ -133,10 +140,12 @@ class ControllerNode(Node):
         self.cmd_pub = self.create_publisher(EffortCommand, contract.EFFORT_COMMAND, qos)
         self.status_pub = self.create_publisher(ControllerStatus, contract.CONTROLLER_STATUS,
                                                 contract.status_qos())
-        # Newest state only: never a backlog of states too old to answer.
-        self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
-                                 contract.latest_state_qos())
-        self.create_subscription(Target, contract.TARGET, self._on_target, qos)
+        self.last_command: EffortCommand | None = None
+        if not direct:
+            # Newest state only: never a backlog of states too old to answer.
+            self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
+                                     contract.latest_state_qos())
+            self.create_subscription(Target, contract.TARGET, self.on_target, qos)
         self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
                                  contract.latched_qos())
         self.create_subscription(NoteResult, contract.NOTE_RESULT, self._on_note_result,
@@ -149,7 +158,8 @@ class ControllerNode(Node):
                                             clock=wall, autostart=False)
         self.create_timer(0.05, self._poll_graph, clock=wall)
         self.get_logger().info(
-            f'{name} on {robot_name} ({self.n} joints, {self.spec.control_rate:g} Hz)')
+            f'{name} on {robot_name} ({self.n} joints, {self.spec.control_rate:g} Hz'
+            f'{", in-process" if direct else ""})')
 
     # -- parameters -----------------------------------------------------------------------
 
@@ -270,7 +280,7 @@ class ControllerNode(Node):
     def _poll_graph(self) -> None:
         self.trajectory_present = self.count_publishers(contract.TARGET) > 0
 
-    def _on_target(self, msg: Target) -> None:
+    def on_target(self, msg: Target) -> None:
         try:
             ts = convert.target_sample(msg)
         except convert.MessageError as exc:
@@ -288,17 +298,33 @@ class ControllerNode(Node):
         if self.pending is not None:
             self._answer(*self.pending, self.last_target)
 
-    def _on_state(self, msg: RobotState) -> None:
-        if self.pending is not None:  # the next tick came first: answer the old one now
-            self._answer(*self.pending, self.last_target)
+    def _sample(self, msg: RobotState) -> convert.RobotSample | None:
+        """The state as a core sample; a malformed one is answered with zero effort."""
         try:
-            sample = convert.robot_sample(msg, self.names)
+            return convert.robot_sample(msg, self.names)
         except convert.MessageError as exc:
             self.rejected += 1
             self.get_logger().warning(f'robot_state rejected: {exc}', throttle_duration_sec=1.0)
             self._publish(msg, np.zeros(self.n))
             self._status(msg, None, None, fault_reason=f'robot_state rejected: {exc}',
                          force=True)
+            return None
+
+    def answer_direct(self, msg: RobotState) -> EffortCommand:
+        """In-process: the command for ``msg`` now, with the target of its stamp if it is
+        in, else the newest target (a driver in lock-step waits for it before asking)."""
+        sample = self._sample(msg)
+        if sample is not None:
+            target = self.targets.get(sample.key)
+            self._answer(msg, sample, target if target is not None else self.last_target)
+        assert self.last_command is not None
+        return self.last_command
+
+    def _on_state(self, msg: RobotState) -> None:
+        if self.pending is not None:  # the next tick came first: answer the old one now
+            self._answer(*self.pending, self.last_target)
+        sample = self._sample(msg)
+        if sample is None:
             return
         target = self.targets.get(sample.key)
         if target is not None or not self.trajectory_present:
@@ -377,8 +403,10 @@ class ControllerNode(Node):
 
     def _publish(self, msg: RobotState, effort: np.ndarray) -> None:
         state = State.FAULT if self.fault else self.sup_state
-        self.cmd_pub.publish(convert.effort_command(msg, self.names, effort,
-                                                    self.controller_name, state, self.sup_mode))
+        command = convert.effort_command(msg, self.names, effort, self.controller_name, state,
+                                         self.sup_mode)
+        self.cmd_pub.publish(command)
+        self.last_command = command
         self.last_msg = msg
 
     def _status(self, msg: RobotState, inp: Any, result: Any, fault_reason: str = '',

@@ -32,6 +32,14 @@ Time model (parameter ``mode``):
 
 The loop is driven from ``main`` (not a timer): ``EventsExecutor.spin_once`` is called
 between ticks, so callbacks and physics share one thread and never race.
+
+Hosted controller (the in-process fast path, ``rehab_control fastpath_node``): a controller
+living in this process is registered with :meth:`SimNode.host_controller`. The sim then has
+no ``effort_command`` subscription; it asks the controller for the command of each state
+right after publishing it (real time: with the newest target; lock-step: once the target of
+that stamp is in, by the rule above; tick 0 is held until a target publisher has answered
+it) and submits it exactly like a received one. The controller still publishes the command
+for the rest of the graph (supervisor, metrics, recorder).
 """
 
 from __future__ import annotations
@@ -40,6 +48,7 @@ import dataclasses
 import signal
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -152,8 +161,10 @@ def _raise_interrupt(signum: int, frame: object) -> None:
 class SimNode(Node):
     """The simulator node. ``run(executor)`` is its loop (see the module docstring)."""
 
-    def __init__(self) -> None:
+    def __init__(self, hosted_controller: bool = False) -> None:
         super().__init__('sim')
+        self._local: Callable[[RobotState], EffortCommand] | None = None
+        self._target_hook: Callable[[Target], None] | None = None
         cfg = declare_config(self, SimNodeConfig)
         self.cfg = cfg
         try:
@@ -208,7 +219,7 @@ class SimNode(Node):
         # Liveliness of the writers each lock-step tick waits for: None until the first
         # event (a matched writer is then trusted), else the alive count of the last event.
         self._writers_alive: dict[str, int | None] = {'command': None, 'target': None}
-        self.sub_cmd = self.create_subscription(
+        self.sub_cmd = None if hosted_controller else self.create_subscription(
             EffortCommand, contract.EFFORT_COMMAND, self._on_command, qos,
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=lambda info: self._on_liveliness('command', info)))
@@ -242,6 +253,19 @@ class SimNode(Node):
             f'{self.robot.name}: {self.robot.n_joints} joints at {self.robot.control_rate:g} '
             f'Hz ({self.robot.substeps} x {self.robot.physics_dt * 1e3:g} ms physics), mode '
             f'{cfg.mode}, patient {cfg.patient!r} seed {cfg.patient_seed}')
+
+    def host_controller(self, answer: Callable[[RobotState], EffortCommand],
+                        on_target: Callable[[Target], None]) -> None:
+        """Register the in-process controller: ``answer(state) -> command`` is called once
+        per published state; ``on_target`` receives every target before the sim sees it."""
+        if self.sub_cmd is not None:
+            raise RuntimeError('host_controller needs SimNode(hosted_controller=True)')
+        self._local = answer
+        self._target_hook = on_target
+
+    def _answer_local(self) -> None:
+        assert self._local is not None
+        self._on_command(self._local(self._msgs.state))
 
     # ---------------------------------------------------------------------------- patient
     def _make_patient(self, name: str, seed: int, overrides: str) -> Any:
@@ -279,6 +303,8 @@ class SimNode(Node):
                                       throttle_duration_sec=1.0)
 
     def _on_target(self, msg: Target) -> None:
+        if self._target_hook is not None:
+            self._target_hook(msg)   # the hosted controller holds it before we count it
         self._target_seen = True
         self._target_stamp_ns = convert.time_to_ns(msg.header.stamp)
         try:
@@ -359,6 +385,8 @@ class SimNode(Node):
         out = self._msgs
         out.fill(state, stamp)
         self.pub_state.publish(out.state)
+        if self._local is not None and not self.lockstep:
+            self._answer_local()   # real time: answer at once, with the newest target
         self.pub_joint.publish(out.joints)
         self.pub_wrench.publish(out.wrench)
 
@@ -402,6 +430,8 @@ class SimNode(Node):
         return sub.get_publisher_count() > 0 and self._writers_alive[writer] != 0
 
     def _controller_present(self) -> bool:
+        if self.sub_cmd is None:
+            return self._local is not None
         return self._writer_live('command', self.sub_cmd)
 
     def _expected(self, writer: str, sub: Any, answered_previous: bool) -> bool:
@@ -477,7 +507,10 @@ class SimNode(Node):
                 continue
             k = self.sim.tick
             missed = False
-            if not self._started and self.cfg.wait_for_controller:
+            if self._local is not None:
+                if not self._lockstep_local(executor, k, timeout_ns):
+                    continue
+            elif not self._started and self.cfg.wait_for_controller:
                 # Hold tick 0 until a command answers it; re-publish in case it was lost.
                 if not self._spin_until(executor, lambda: self._answered(0),
                                         time.monotonic_ns() + timeout_ns):
@@ -508,6 +541,30 @@ class SimNode(Node):
             self._window_ticks += 1
             self._publish(state)
 
+    def _lockstep_local(self, executor: Any, k: int, timeout_ns: int) -> bool:
+        """Lock-step tick ``k`` with the hosted controller: wait for the target by the
+        rule of the module docstring, then answer. False: nothing to step yet."""
+        if not self._started and self.cfg.wait_for_controller:
+            if not (self.sub_target.get_publisher_count() > 0 and self._spin_until(
+                    executor, lambda: self._target_arrived(0), time.monotonic_ns() +
+                    timeout_ns)):
+                if not self._reset_pending:
+                    self._publish(self.sim.state)
+                return False
+        elif self._target_seen and self._expected(
+                'target', self.sub_target, self._target_arrived(k - 1)):
+            if not self._spin_until(executor, lambda: self._target_arrived(k),
+                                    time.monotonic_ns() + timeout_ns):
+                if self._reset_pending:
+                    return False
+                self._lockstep_misses += 1   # answered with the newest target instead
+        self._started = True
+        self._answer_local()
+        return True
+
+    def _target_arrived(self, tick: int) -> bool:
+        return self._target_stamp_ns == convert.tick_stamp_ns(tick, self.period_ns)
+
     def _run_realtime(self, executor: Any) -> None:
         period = self.period_ns
         self._publish(self.sim.state)
@@ -520,7 +577,9 @@ class SimNode(Node):
                 deadline = time.monotonic_ns() + period
                 continue
             k = self.sim.tick
-            if self._controller_present() and self._answered_tick != k and k > 0:
+            if self._local is not None and k > 0:
+                pass   # the hosted controller answered at the publish
+            elif self._controller_present() and self._answered_tick != k and k > 0:
                 self.sim.count_overrun()   # the answer to state k is late
             # Real time: the watchdog runs on the wall clock (ticks may overrun).
             age = (time.monotonic_ns() - self._accepted_ns) * 1e-9
@@ -537,26 +596,40 @@ class SimNode(Node):
                 deadline = now + period
 
 
-def main(args: list[str] | None = None) -> int:
+def main(args: list[str] | None = None,
+         host: Callable[[], tuple[SimNode, list[Node]]] | None = None) -> int:
     """Entry point: like ros_util.run_node, but the node's own paced loop drives the executor.
 
-    Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad parameters (unknown robot/patient...),
-    1 unexpected crash.
+    ``host`` builds the sim and the nodes it hosts (the in-process fast path); they share
+    the executor, and each hosted node's ``shutdown()`` (if any) runs before the nodes are
+    destroyed. Exit codes: 0 clean stop (SIGINT/SIGTERM), 2 bad parameters (unknown
+    robot/patient...), 1 unexpected crash.
     """
     from rclpy.experimental import EventsExecutor
+    from rclpy.signals import SignalHandlerOptions
 
-    rclpy.init(args=args if args is not None else sys.argv)
+    # Hosted nodes publish on shutdown (the controller's zero command): rclpy's own SIGINT
+    # handler would invalidate the context first, so SIGINT is a KeyboardInterrupt then.
+    rclpy.init(args=args if args is not None else sys.argv,
+               signal_handler_options=(SignalHandlerOptions.ALL if host is None
+                                       else SignalHandlerOptions.NO))
     node: SimNode | None = None
+    hosted: list[Node] = []
     code = 0
     try:
         try:
-            node = SimNode()
+            if host is None:
+                node = SimNode()
+            else:
+                node, hosted = host()
         except (StartupError, ValueError) as exc:
             print(f'error: {exc}', file=sys.stderr)
             return 2
         signal.signal(signal.SIGTERM, _raise_interrupt)
         executor = EventsExecutor()
         executor.add_node(node)
+        for extra in hosted:
+            executor.add_node(extra)
         node.run(executor)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
@@ -568,6 +641,15 @@ def main(args: list[str] | None = None) -> int:
         # else: SIGINT shut the context down under a publish (rclpy's own handler runs
         # before the KeyboardInterrupt reaches the loop): that is a clean stop.
     finally:
+        for extra in hosted:
+            shutdown = getattr(extra, 'shutdown', None)
+            if shutdown is not None:
+                try:
+                    shutdown()
+                except Exception as exc:  # noqa: BLE001 - never skip destroying the nodes
+                    print(f'error during shutdown of {extra.get_name()}: {exc}',
+                          file=sys.stderr)
+            extra.destroy_node()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
@@ -576,4 +658,3 @@ def main(args: list[str] | None = None) -> int:
 
 if __name__ == '__main__':
     sys.exit(main())
-
