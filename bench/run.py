@@ -43,11 +43,12 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     'sim_rates': ('sim_rates.py', ['--seconds', '5'],
                   ['--quick', '--robots', 'elbow,rehabroby'], None),
     'loop': ('loop_latency.py',
-             ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim', '--pair',
-              'elbow,rehabroby', '--duration', '20', '--sim-duration', '60'],
-             ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim', '--pair',
-              'elbow,rehabroby', '--quick'],
-             ['--robots', 'elbow', '--peers', 'echo,sim', '--duration', '60',
+             ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
+              'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--duration', '20',
+              '--sim-duration', '45'],
+             ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
+              'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--quick'],
+             ['--robots', 'elbow', '--peers', 'echo,sim,fastpath', '--duration', '60',
               '--sim-duration', '600']),
     # Publisher depth 1000 = rehab_sim.contract.control_qos(), what the sim and controller
     # publish with (recorder.py's own default of 10 predates that contract change).
@@ -59,7 +60,7 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     'estop': ('estop.py', ['--trials', '500'], ['--quick'], None),
     'offline': ('offline.py', ['--minutes', '60'], ['--quick'], None),
 }
-TIMEOUT_S = {'full': 1500.0, 'quick': 400.0, 'soak': 1500.0}
+TIMEOUT_S = {'full': 1500.0, 'quick': 400.0, 'soak': 2400.0}
 
 
 def run_one(name: str, mode: str, tmp: Path) -> tuple[list[dict[str, Any]], dict[str, Any]]:
