@@ -224,3 +224,47 @@ def test_running_md_maps_every_executable() -> None:
     for package, executable, _ in NODE_ROLES.values():
         assert f'ros2 run {package} {executable}' in text
     assert 'ros2 run rehab_metrics replay_node' in text
+
+
+def test_fast_path_graph_hosts_sim_and_controller_in_one_process(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """--fast-path: one fastpath_node process in place of sim_node and controller_node,
+    each node's parameters unchanged and addressed to it by name in the params file."""
+    import rehab_bringup.process as process
+    from rehab_bringup.core.graph import FASTPATH
+    from rehab_bringup.process import ProcessGroup
+
+    p = load_protocol('rehabroby-dob')
+    plain = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot)
+    fast = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot, fast_path=True)
+    roles = [n.role for n in fast]
+    assert roles == ['recorder', 'fastpath', 'supervisor', 'trajectory', 'metrics']
+    host = fast[1]
+    assert (host.package, host.executable, host.name) == FASTPATH
+    by_role = {n.role: n for n in plain}
+    assert dict(host.nodes['sim']) == dict(by_role['sim'].parameters)
+    assert dict(host.nodes['controller']) == dict(by_role['controller'].parameters)
+    # use_sim_time differs between the two nodes (the sim is the clock's source).
+    assert host.nodes['sim']['use_sim_time'] is False
+    assert host.nodes['controller']['use_sim_time'] is True
+
+    group = ProcessGroup(domain_id=0, log_dir=tmp_path, session='t')
+    started: list[list[str]] = []
+
+    class FakePopen:
+        def __init__(self, cmd: list[str], **_: object) -> None:
+            started.append(cmd)
+            self.pid = 0
+            self.returncode = 0
+
+        def poll(self) -> int:
+            return 0
+
+    monkeypatch.setattr(process.subprocess, 'Popen', FakePopen)
+    group.start(host)
+    cmd = started[0]
+    assert cmd[0].endswith('fastpath_node') and '__node:=fastpath' not in ' '.join(cmd)
+    doc = yaml.safe_load((tmp_path / 'fastpath.params.yaml').read_text())
+    assert set(doc) == {'/**/sim', '/**/controller'}
+    for node in ('sim', 'controller'):
+        assert doc[f'/**/{node}']['ros__parameters'] == dict(host.nodes[node])

@@ -112,3 +112,18 @@ def test_default_session_with_a_moderate_patient_under_two_minutes(tmp_path: Pat
     trials = json.loads((run.folder / 'metrics.json').read_text())['trials']
     assert [t['status'] for t in trials] == ['done', 'done'], run.explain()
     assert run.wall < 120.0, run.explain()
+
+
+@pytest.mark.graph
+def test_fast_path_session_holds_like_the_default(tmp_path: Path, domain: int) -> None:
+    """The seed-000 follow protocol with the controller inside the sim's loop: the same
+    verdicts hold, and the session records which shape ran."""
+    import yaml
+
+    run = run_session(['elbow-follow', '--short', '--quiet', '--fast-path'], tmp_path, domain,
+                      SHORT_TIMEOUT)
+    _check(run, 'elbow-follow')
+    config = yaml.safe_load((run.folder / 'config.yaml').read_text())
+    assert config['options']['fast_path'] is True
+    assert [n['executable'] for n in config['graph']].count('fastpath_node') == 1
+    assert not {'sim_node', 'controller_node'} & {n['executable'] for n in config['graph']}

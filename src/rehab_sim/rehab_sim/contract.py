@@ -73,6 +73,25 @@ def latest_state_qos() -> QoSProfile:
     return control_qos(depth=LATEST_STATE_DEPTH)
 
 
+#: Real-time reader history of the supervisor's per-tick subscriptions: 20 ticks (20 ms
+#: at 1 kHz) of backlog at most.
+MONITOR_DEPTH = 20
+
+
+def monitor_qos(lockstep: bool) -> QoSProfile:
+    """QoS of the supervisor's robot_state / effort_command / target readers.
+
+    Lock-step: :func:`control_qos` - every tick is judged, so the periodic deviation checks
+    fall on the same stamps on every run. Real time: a bounded backlog of
+    :data:`MONITOR_DEPTH` samples, so a supervisor slowed by a loaded machine judges data
+    at most ~20 ms old and a service request (``estop``) queued behind those callbacks
+    waits for at most that many of them, instead of working through 1 s of old states
+    (the executor runs callbacks in arrival order). The driver enforces the limits of every
+    tick itself; the supervisor's job in real time is a fresh, fast decision.
+    """
+    return control_qos() if lockstep else control_qos(depth=MONITOR_DEPTH)
+
+
 def latched_qos() -> QoSProfile:
     """QoS of state that late joiners must see at once (supervisor/state, session metadata)."""
     return QoSProfile(

@@ -143,7 +143,7 @@ class SupervisorNode(Node):
         # after it (its own e-stop, e.g. a hardware button) latches ESTOP again.
         self.echo_until: float | None = None
 
-        qos = contract.control_qos()
+        qos = contract.monitor_qos(self.lockstep)
         self.state_pub = self.create_publisher(SessionState, contract.SUPERVISOR_STATE,
                                                contract.latched_qos())
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
