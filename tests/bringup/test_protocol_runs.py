@@ -20,10 +20,12 @@ SHORT_TIMEOUT = 900.0
 #: Protocols whose expected outcome does not hold yet because of a node's behaviour (not
 #: the runner's): xfail with the reason, so the run still shows what happens.
 KNOWN = {
-    'arm-reaching': 'inertial and non-inertial internal models give the same hand error in '
-                    'simulation (4.74 vs 4.72 mm full; gamma 50: 4.72 vs 4.66 mm); the '
-                    'earlier pass came from a task error that paired each target with the '
-                    'previous state',
+    'arm-reaching': 'both models act as the same PD controller: with Gamma = 10 one pass '
+                    'learns a 0.001 N feed-forward (PD 0.01 N; offline with the same noise '
+                    '4.87 vs 4.89 mm), so the verdict follows the patient noise each trial '
+                    'sees (full 4.65 vs 4.70 mm pass, earlier 4.74 vs 4.72 mm fail). The '
+                    'effect needs controller_node to apply the hand force as J^T f_r: sent '
+                    'as joint torques, faster learning diverges (gamma 0.1: 175 mm)',
 }
 
 

@@ -166,3 +166,39 @@ def test_inertial_model_assists_fast_reaches_better_than_non_inertial_aan() -> N
     no_learning = _reach_rms('inertial', 1e12)
     assert inertial < 0.75 * non_inertial
     assert inertial < no_learning
+
+
+def _one_pass_forces(gamma: float) -> tuple[float, float]:
+    """RMS learned feed-forward ``Y theta_hat`` and RMS PD force (N) over one pass of the 8
+    centre-out reaches of the seed (1 s, 0.15 m), seed comparison gains K_rp 1.8, K_rd 0.3,
+    the plant of ``_reach_rms`` (1.2 kg of inertia the patient does not produce)."""
+    ctl = InternalModelController(build_config(InternalModelConfig, {
+        'model': 'inertial', 'gamma': gamma, 'kp': 1.8, 'kd': 0.3, 'effort_limit': 1e3}), 2)
+    m_plant = M0 + 1.2 * np.eye(2)
+    dt = 2e-3
+    x, xd = HOME.copy(), np.zeros(2)
+    traj = center_out(HOME, 0.15, 8, 1.0, rng=np.random.default_rng(5))
+    ff, pd = [], []
+    for k in range(int(traj.duration / dt)):
+        t = k * dt
+        pos, vel, acc = traj.sample(t)
+        out = ctl.step(control_input(t, x, xd, (pos, vel, acc)), dt)
+        feedback = -ctl.kp * (x - pos) - ctl.kd * (xd - vel)
+        ff.append(float(np.sum((out.effort - feedback) ** 2)))
+        pd.append(float(np.sum(feedback ** 2)))
+        f_h = M0 @ acc - KP_H * (x - pos) - KD_H * (xd - vel)
+        xd = xd + dt * np.linalg.solve(m_plant, out.effort + f_h)
+        x = x + dt * xd
+    return float(np.sqrt(np.mean(ff))), float(np.sqrt(np.mean(pd)))
+
+
+def test_learned_feedforward_is_used_and_its_time_scale_is_set_by_gamma() -> None:
+    """The adapted M_hat / C_hat feed-forward carries the robot force once it has learned
+    (Gamma = 0.1 s: about twice the PD force within one pass), but with the seed's comparison
+    value read as eq. 5.10's Gamma^-1 (Gamma = 10) one pass of 8 reaches learns almost
+    nothing: the feed-forward stays below 5 % of the PD force, and the inertial and
+    non-inertial controllers are then the same PD controller (arm-reaching protocol)."""
+    ff_fast, pd_fast = _one_pass_forces(0.1)
+    assert ff_fast > 1.5 * pd_fast
+    ff_seed, pd_seed = _one_pass_forces(10.0)
+    assert ff_seed < 0.05 * pd_seed

@@ -35,6 +35,11 @@ Adaptation is held on ticks where the force saturates (the proof needs the exact
 ``model = 'non_inertial'`` keeps only the position-dependent force terms G(x) - the
 assist-as-needed controller of the seed's reference [62] used as the comparison
 (SPEC 2.6). ``assistance`` is the whole robot force.
+
+``effort`` is the hand force f_r in the task coordinates (N), not joint torques: seed 003
+eq. 5.1 applies f_r at the hand (an end-effector robot), so on a joint-space actuator the
+caller must command ``tau = J(q)^T f_r``. Sent as joint torques unmapped, the adaptation is
+no longer passive (the proof above does not hold) and diverges once it learns at all.
 """
 
 from __future__ import annotations
