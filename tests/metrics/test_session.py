@@ -194,6 +194,25 @@ def test_lost_and_repeated_ticks_are_counted() -> None:
     assert s['trials'][0]['metrics']['samples'] == 15
 
 
+def test_states_whose_targets_were_lost_are_not_scored_against_an_old_one() -> None:
+    """A reader that lost 0.2 s of targets (a moving ramp) but not the states must not pair
+    those states with the last target it has: that would add a phantom error of the ramp's
+    travel. They are counted as unpaired; the rest is scored exactly."""
+    an = SessionAnalyzer()
+    for k in range(100):
+        t = k / RATE
+        if not 40 <= k < 60:
+            an.feed('target', t, target(t, [t]))
+        an.feed('robot_state', t, state(t, [t]))    # tracks the ramp exactly
+    s = an.summary()
+    limit = AnalyzerConfig().max_target_age * RATE  # states within it still pair (held)
+    assert s['input']['unpaired_samples'] == 20 - int(limit)
+    m = s['trials'][0]['metrics']
+    assert m['samples'] == 80 + int(limit)
+    # Only the states within max_target_age of the last target carry its (small) lag.
+    assert m['position_error_max.elbow'] == pytest.approx(limit / RATE, abs=1e-9)
+
+
 def test_inactive_targets_are_not_scored() -> None:
     an = SessionAnalyzer()
     for k in range(100):

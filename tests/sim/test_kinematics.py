@@ -83,3 +83,27 @@ def test_planar_dynamics_match_mujoco() -> None:
         assert full == pytest.approx(kin.planar_mass_matrix(d.qpos), abs=1e-6)
         assert d.qfrc_bias == pytest.approx(kin.planar_coriolis(d.qpos, d.qvel, d.qvel),
                                             abs=1e-5)
+
+
+def test_task_force_maps_to_joint_torques_by_the_transposed_jacobian() -> None:
+    """A hand force on the planar arm at q = (0, 90 deg): J = [[-l2, -l2], [l1, 0]], so a
+    1 N push along +x needs -l2 N*m at both joints; power balance tau.q' = F.x' holds for
+    both task-space robots."""
+    p = kin.PlanarArmParams()
+    q = np.array([0.0, np.pi / 2])
+    tau = kin.task_effort_to_joints('planar_arm', q, kin.planar_fk(q, p.l1, p.l2),
+                                    np.array([1.0, 0.0]))
+    assert np.allclose(tau, [-p.l2, -p.l2])
+    rng = np.random.default_rng(3)
+    qd = rng.normal(size=2)
+    force = rng.normal(size=2)
+    tau = kin.task_effort_to_joints('planar_arm', q, kin.planar_fk(q, p.l1, p.l2), force)
+    assert np.dot(tau, qd) == pytest.approx(np.dot(force, kin.planar_jacobian(q, p.l1, p.l2)
+                                                   @ qd))
+    pose = kin.WORKSPACE_CENTRE + np.array([0.01, -0.02, 0.01, 0.1])
+    wrench, strokes_rate = rng.normal(size=4), rng.normal(size=4)
+    tau = kin.task_effort_to_joints('parallel4', kin.parallel_ik(pose), pose, wrench)
+    assert np.dot(tau, strokes_rate) == pytest.approx(
+        np.dot(wrench, kin.parallel_jacobian(pose) @ strokes_rate))
+    with pytest.raises(ValueError, match='no task-space'):
+        kin.task_effort_to_joints('elbow', np.zeros(1), np.zeros(0), np.zeros(1))

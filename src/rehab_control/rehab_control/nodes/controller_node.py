@@ -58,6 +58,7 @@ from rehab_interfaces.msg import (
     Target,
 )
 from rehab_sim import contract
+from rehab_sim.core.kinematics import task_effort_to_joints
 from rehab_sim.ros_util import LiveConfig, StartupError, declare_config, run_node
 
 STATE_FILE_VERSION = 1
@@ -352,10 +353,12 @@ class ControllerNode(Node):
         self.wait_timer.cancel()
         try:
             inp = convert.control_input(sample, target)
+            task_space = target is not None and target.space == Target.SPACE_TASK
         except convert.MessageError as exc:
             self.rejected += 1
             self.get_logger().warning(f'target ignored: {exc}', throttle_duration_sec=1.0)
             inp = convert.control_input(sample, None)
+            task_space = False
         dt = self._dt(sample.t)
         self.last_t = sample.t
         blocked = self._blocked_active(sample.t)
@@ -391,7 +394,13 @@ class ControllerNode(Node):
             return
         if result.stepped:
             notify_applied(controller, result.effort)
-        effort = np.clip(result.effort, -self.limit, self.limit)
+        effort = result.effort
+        if task_space:
+            # The controller worked in task space: its effort is a force at the task point,
+            # applied through the joints as tau = J^T F.
+            effort = task_effort_to_joints(self.spec.name, sample.position,
+                                           sample.task_position, effort)
+        effort = np.clip(effort, -self.limit, self.limit)
         self._publish(msg, effort)
         self._status(msg, inp, result)
 

@@ -741,6 +741,18 @@ class _Scan:
             Footer.read(stream)
 
 
+def _chunks_in_time_order(summary: Any) -> bool:
+    """True when the file's chunks, in file order, cover disjoint, ascending log-time
+    ranges: then file order is log-time order (the recorder writes messages in receive
+    order) and the reader can skip its log-time merge of every message, the largest single
+    cost of reading a bag (about 20 % of rehab-analyze in a profile)."""
+    if summary is None or not summary.chunk_indexes:
+        return False
+    chunks = sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset)
+    return all(b.message_start_time >= a.message_end_time for a, b in zip(chunks, chunks[1:],
+                                                                   strict=False))
+
+
 def _msgtype_of(schema: _SchemaInfo | None) -> str:
     if schema is None or not schema.name:
         return ''
@@ -951,11 +963,16 @@ class BagReader:
             try:
                 with open(f.path, 'rb') as fh:
                     reader = SeekingReader(fh, validate_crcs=True)
+                    in_order = _chunks_in_time_order(reader.get_summary())
+                    types: dict[int, str] = {}
                     for schema, channel, message in reader.iter_messages(
                             topics=sorted(topics) if topics is not None else None,
-                            starting_at=start_ns, log_time_order=True):
-                        msgtype = _msgtype_of(
-                            _SchemaInfo(schema.name, schema.encoding, b'') if schema else None)
+                            starting_at=start_ns, log_time_order=not in_order):
+                        msgtype = types.get(channel.id)
+                        if msgtype is None:
+                            msgtype = types[channel.id] = _msgtype_of(
+                                _SchemaInfo(schema.name, schema.encoding, b'') if schema
+                                else None)
                         yield RawMessage(channel.topic, msgtype, message.log_time,
                                          bytes(message.data))
             except Exception as exc:  # noqa: BLE001 - report damage, keep what was read

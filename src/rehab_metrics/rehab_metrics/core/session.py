@@ -17,7 +17,9 @@ for ordering: live it is the node clock, offline the recorder's wall clock).
 Pairing. A robot_state sample at stamp t is paired with the latest target (and controller
 status) stamped at or before t; in lock-step the trajectory answers the state of tick k with
 a target of the same stamp, so the pairing is exact. Only samples whose target is ``active``
-count. ``Target.trial`` changes open a new trial, the supervisor's DONE closes it;
+count, and only against a target at most ``max_target_age`` older (a reader that lost the
+targets in between must not score the old one: counted as ``unpaired``).
+``Target.trial`` changes open a new trial, the supervisor's DONE closes it;
 ``Target.segment`` changes (or the known ``cycle_period``) delimit movement cycles.
 
 Every scored sample also feeds, at the full rate, the effort figures of its scope (trial and
@@ -144,6 +146,9 @@ class AnalyzerConfig:
                                 'stamp is this much later', 's', (0.0, 60.0))
     max_wait: float = _p(5.0, 'a stalled robot_state or target stream holds the other '
                          'topics back at most this long (stamp time)', 's', (0.0, 600.0))
+    max_target_age: float = _p(0.05, 'a robot_state is scored only against a target stamped '
+                               'at most this much earlier; older = the targets between were '
+                               'lost, the sample is counted as unpaired', 's', (0.0, 60.0))
     cycle_period: float = _p(0.0, 'known cycle period; 0 = cut cycles where Target.segment '
                              'changes', 's', (0.0, 1e6))
     min_cycle_fraction: float = _p(0.5, 'cycles shorter than this fraction of the median '
@@ -477,6 +482,7 @@ class SessionAnalyzer:
         self.skipped: dict[str, int] = {}
         self.late = 0
         self.untracked = 0
+        self.unpaired = 0
         self.missing_ticks = 0
         self.duplicates = 0
         self._last_tick: tuple[int, float] | None = None
@@ -621,6 +627,11 @@ class SessionAnalyzer:
             return out
         tgt = self._target
         if tgt is None or not tgt.active:
+            return out
+        if ev.t - tgt.t > self.config.max_target_age:
+            # The targets of the ticks in between never arrived (a reader that fell behind
+            # its writer's history): pairing with this old one would score a phantom error.
+            self.unpaired += 1
             return out
         ref = self._match_target(tgt)
         task_error = self._task_error(tgt, ev) if ref is None else None
@@ -1067,6 +1078,7 @@ class SessionAnalyzer:
             'input': {'received': self.received, 'rejected': self.rejected,
                       'reject_examples': self.reject_examples, 'skipped_topics': self.skipped,
                       'late': self.late, 'untracked_samples': self.untracked,
+                      'unpaired_samples': self.unpaired,
                       'missing_ticks': self.missing_ticks,
                       'duplicate_states': self.duplicates},
             'config': {'analyzer': _config_dict(self.config),

@@ -57,6 +57,7 @@ __all__ = [
     'planar_coriolis',
     'planar_jacobian_dot',
     'planar_mass_matrix',
+    'task_effort_to_joints',
 ]
 
 
@@ -338,3 +339,30 @@ def planar_coriolis(q: FloatArray, qd: FloatArray, v: FloatArray,
     w1, w2 = float(qd[0]), float(qd[1])
     v1, v2 = float(v[0]), float(v[1])
     return np.array([-h * w2 * v1 - h * (w1 + w2) * v2, h * w1 * v1])
+
+
+def task_effort_to_joints(robot: str, q: FloatArray, task_position: FloatArray,
+                          force: FloatArray) -> FloatArray:
+    """Joint efforts that produce the task-space force ``force`` at the robot's task point.
+
+    ``tau = J^T F`` (power balance ``tau . q' = F . x'`` with ``x' = J q'``): for
+    ``planar_arm`` the hand force (N) becomes shoulder / elbow torques (N*m) with J(q) of
+    the two links; for ``parallel4`` the end-effector wrench (N, N*m) becomes actuator
+    forces (N) with the eq. 4.8 Jacobian at the pose ``task_position``. A task-space
+    controller's output is a force at the hand (seed 003 eq. 5.1: f_r acts at the hand);
+    the robot's joints are what the driver applies. Raises ValueError for a robot without
+    task coordinates.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    f = np.asarray(force, dtype=np.float64)
+    if robot == 'planar_arm':
+        p = PlanarArmParams()
+        jac = planar_jacobian(q, p.l1, p.l2)
+    elif robot == 'parallel4':
+        jac = parallel_jacobian(np.asarray(task_position, dtype=np.float64))
+    else:
+        raise ValueError(f'robot {robot!r} has no task-space coordinates')
+    if f.shape != (jac.shape[0],):
+        raise ValueError(f'task force of {f.size} values for a {jac.shape[0]}-D task space')
+    return np.asarray(jac.T @ f, dtype=np.float64)
+
