@@ -21,12 +21,15 @@ SHORT_TIMEOUT = 900.0
 #: the runner's): xfail with the reason, so the run still shows what happens.
 KNOWN = {
     'arm-reaching': 'both models act as the same PD controller: with Gamma = 10 one pass '
-                    'learns a 0.001 N feed-forward (PD 0.01 N; offline with the same noise '
-                    '4.87 vs 4.89 mm), so the verdict follows the patient noise each trial '
-                    'sees (full 4.65 vs 4.70 mm pass, earlier 4.74 vs 4.72 mm fail). The '
-                    'effect needs controller_node to apply the hand force as J^T f_r: sent '
-                    'as joint torques, faster learning diverges (gamma 0.1: 175 mm)',
+                    'learns a ~0.001 N feed-forward against a 0.01 N PD force, so the '
+                    'verdict follows the patient noise each trial sees (with the hand '
+                    'force applied as J^T f_r, short: 0.728 vs 0.745 mm, a pass by 2 %; '
+                    'earlier full runs 4.65 vs 4.70 mm pass, 4.74 vs 4.72 mm fail)',
 }
+
+#: Known failures whose verdict is decided by noise (it passes or fails from run to run):
+#: their xfail is not strict.
+NOISY = {'arm-reaching'}
 
 
 #: Short variants CI runs (one or more per seed, the quickest); every other short variant
@@ -41,10 +44,10 @@ def _short_params(names: list[str]) -> list:  # noqa: ANN001
 
 
 def _params(names: list[str]) -> list:  # noqa: ANN001
-    # Known failures stay out of CI (slow) and are strict: the day one passes, the xfail
-    # itself fails and tells us to move it back into CI.
+    # Known failures stay out of CI (slow) and are strict unless noise decides them: the
+    # day one passes, the xfail itself fails and tells us to move it back into CI.
     return [pytest.param(n, marks=[pytest.mark.slow,
-                                   pytest.mark.xfail(reason=KNOWN[n], strict=True)])
+                                   pytest.mark.xfail(reason=KNOWN[n], strict=n not in NOISY)])
             if n in KNOWN else n for n in names]
 
 
