@@ -331,14 +331,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument('--pair-peers', default='sim',
                     help='shapes of the --pair run: sim and/or fastpath')
     ap.add_argument('--sim-duration', type=float, default=None,
-                    help='seconds per sim run (default: --duration)')
+                    help='seconds per sim / fastpath run (default: --duration)')
+    ap.add_argument('--pair-duration', type=float, default=None,
+                    help='seconds per --pair run (default: --sim-duration)')
     ap.add_argument('--quick', action='store_true', help='3 s per run')
     ap.add_argument('--json', type=Path, default=None)
     args = ap.parse_args(argv)
     if args.quick:
         args.duration = min(args.duration, 3.0)
         args.sim_duration = min(args.sim_duration or 3.0, 3.0)
+        args.pair_duration = min(args.pair_duration or 3.0, 3.0)
     sim_duration = args.sim_duration or args.duration
+    pair_duration = args.pair_duration or sim_duration
     out = Output('loop_latency', args.quick)
     results = []
 
@@ -363,7 +367,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.pair:
             pair = [get_robot(n) for n in args.pair.split(',')]
             for shape in args.pair_peers.split(','):
-                for r in measure_sim(pair, sim_duration, args.domain, Path(tmp),
+                for r in measure_sim(pair, pair_duration, args.domain, Path(tmp),
                                      fastpath=shape == 'fastpath'):
                     show(r)
     load = os.getloadavg()

@@ -40,25 +40,27 @@ BENCH = ROOT / 'bench'
 # name -> (script, full args, quick args, soak args (None = as full))
 SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     'control_step': ('control_step.py', [], ['--quick'], None),
-    'sim_rates': ('sim_rates.py', ['--seconds', '5'],
+    'sim_rates': ('sim_rates.py', ['--seconds', '3'],
                   ['--quick', '--robots', 'elbow,rehabroby'], None),
     'loop': ('loop_latency.py',
              ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
-              'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--duration', '20',
-              '--sim-duration', '45'],
+              'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--duration', '15',
+              '--sim-duration', '40', '--pair-duration', '30'],
              ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
               'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--quick'],
              ['--robots', 'elbow', '--peers', 'echo,sim,fastpath', '--duration', '60',
               '--sim-duration', '600']),
     # Publisher depth 1000 = rehab_sim.contract.control_qos(), what the sim and controller
     # publish with (recorder.py's own default of 10 predates that contract change).
-    'recorder': ('recorder.py', ['--topics', '3', '6', '--duration', '120',
+    # Full: 6 topics x 1 kHz x 100 s = 600 k messages (the soak runs 3 and 6 topics).
+    'recorder': ('recorder.py', ['--topics', '6', '--duration', '100',
                                  '--publisher-depth', '1000'],
                  ['--quick', '--publisher-depth', '1000'],
                  ['--topics', '3', '6', '--duration', '300', '--publisher-depth', '1000']),
     'crash_loss': ('crash_loss.py', ['--trials', '10'], ['--quick'], None),
     'estop': ('estop.py', ['--trials', '500'], ['--quick'], None),
-    'offline': ('offline.py', ['--minutes', '60'], ['--quick'], None),
+    'offline': ('offline.py', ['--minutes', '60', '--repeats', '1'], ['--quick'],
+                ['--minutes', '60']),
 }
 TIMEOUT_S = {'full': 1500.0, 'quick': 400.0, 'soak': 2400.0}
 

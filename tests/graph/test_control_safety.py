@@ -460,9 +460,11 @@ def test_killed_controller_lockstep_sim_goes_safe_on_its_own(graph: Graph,
     own = [m for _, m in after.states if after.bound <= m.tick < estop]
     assert own and all(m.status & RobotState.STATUS_WATCHDOG for m in own), \
         after.around(after.bound)
-    # The tick the dead controller left unanswered is the only lock-step miss: no wait of
-    # lockstep_timeout per tick.
-    assert own[-1].deadline_misses - before <= 1, (before, own[-1].deadline_misses)
+    # No wait of lockstep_timeout per tick: the tick the dead controller left unanswered is
+    # a miss, and on a loaded machine the lost-liveliness event may come in after that wait
+    # and cost one or two more (seen in CI: 2); waiting per tick would be the whole
+    # watchdog bound, 12 or more.
+    assert own[-1].deadline_misses - before <= 3, (before, own[-1].deadline_misses)
 
 
 @pytest.mark.slow  # wall-clock latency bound: Fast DDS stalls of 0.3-3 s on a loaded 2-core
