@@ -178,7 +178,8 @@ def measure(robot: Any, peer: str, duration: float, domain: int, logdir: Path
 
 
 def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path,
-                fastpath: bool = False) -> list[dict[str, float]]:
+                fastpath: bool = False, sim_args: list[str] | None = None
+                ) -> list[dict[str, float]]:
     """sim_node (real time) + controller_node per robot, all at once; this process observes.
 
     ``fastpath``: one fastpath_node per robot instead (the controller inside the sim's loop).
@@ -195,7 +196,7 @@ def measure_sim(robots: list[Any], duration: float, domain: int, logdir: Path,
         remap = ['-r', f'__ns:={ns[r.name]}'] if ns[r.name] else []
         sim_params = ['-p', f'robot:={r.name}', '-p', 'mode:=realtime',
                       '-p', 'patient:=' + ('arm_healthy' if r.name == 'planar_arm'
-                                           else 'healthy')]
+                                           else 'healthy'), *(sim_args or [])]
         ctl_params = ['-p', f'controller:={r.default_controller}']
         if fastpath:
             procs.append(start([str(VENV_BIN / 'fastpath_node'), '--ros-args', *remap,
@@ -334,6 +335,9 @@ def main(argv: list[str] | None = None) -> int:
                     help='seconds per sim / fastpath run (default: --duration)')
     ap.add_argument('--pair-duration', type=float, default=None,
                     help='seconds per --pair run (default: --sim-duration)')
+    ap.add_argument('--sim-param', action='append', default=[], metavar='NAME:=VALUE',
+                    help='extra sim_node parameter for the sim / fastpath runs, e.g. '
+                         'pace_guard:=0.0001 (repeatable)')
     ap.add_argument('--quick', action='store_true', help='3 s per run')
     ap.add_argument('--json', type=Path, default=None)
     args = ap.parse_args(argv)
@@ -343,6 +347,7 @@ def main(argv: list[str] | None = None) -> int:
         args.pair_duration = min(args.pair_duration or 3.0, 3.0)
     sim_duration = args.sim_duration or args.duration
     pair_duration = args.pair_duration or sim_duration
+    extra = [x for p in args.sim_param for x in ('-p', p)]
     out = Output('loop_latency', args.quick)
     results = []
 
@@ -360,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
             for peer in args.peers.split(','):
                 if peer in ('sim', 'fastpath'):
                     for r in measure_sim([robot], sim_duration, args.domain, Path(tmp),
-                                         fastpath=peer == 'fastpath'):
+                                         fastpath=peer == 'fastpath', sim_args=extra):
                         show(r)
                 else:
                     show(measure(robot, peer, args.duration, args.domain, Path(tmp)))
@@ -368,7 +373,7 @@ def main(argv: list[str] | None = None) -> int:
             pair = [get_robot(n) for n in args.pair.split(',')]
             for shape in args.pair_peers.split(','):
                 for r in measure_sim(pair, pair_duration, args.domain, Path(tmp),
-                                     fastpath=shape == 'fastpath'):
+                                     fastpath=shape == 'fastpath', sim_args=extra):
                     show(r)
     load = os.getloadavg()
     print(f'load average during the run: {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}')

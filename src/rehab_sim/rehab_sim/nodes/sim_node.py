@@ -26,9 +26,9 @@ Time model (parameter ``mode``):
   if a loaded machine lets its lease lapse for a moment, so runs stay deterministic. The
   ``target`` writer is expected by the same rule.
 * ``realtime``: a paced loop on the wall clock at the control rate (spin the executor until
-  ~0.3 ms before the deadline, then spin on ``time.monotonic_ns``); the last command is
-  held; a tick whose answer to the previous state is missing while a controller is present,
-  or a loop overrun, counts in ``deadline_misses``.
+  ``pace_guard`` (0.3 ms) before the deadline, then spin on ``time.monotonic_ns``); the
+  last command is held; a tick whose answer to the previous state is missing while a
+  controller is present, or a loop overrun, counts in ``deadline_misses``.
 
 The loop is driven from ``main`` (not a timer): ``EventsExecutor.spin_once`` is called
 between ticks, so callbacks and physics share one thread and never race.
@@ -143,6 +143,11 @@ class SimNodeConfig:
         'description': 'joint positions at reset (empty: the robot home posture)',
         'unit': 'rad | m'})
     frame_id: str = field(default='', metadata={'description': 'RobotState header frame'})
+    pace_guard: float = field(default=0.0003, metadata={
+        'description': 'real time: the last part of each period is waited out by spinning '
+                       'on the monotonic clock instead of sleeping in the executor (timer '
+                       'wake-up jitter); larger = steadier ticks, more CPU',
+        'unit': 's', 'range': (0.0, 0.001)})
     diagnostics_period: float = field(default=1.0, metadata={
         'description': 'period of /diagnostics', 'unit': 's', 'range': (0.05, 60.0)})
 
@@ -203,6 +208,7 @@ class SimNode(Node):
         except (SimConfigError, DisturbanceError, PatientError) as exc:
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
+        self._guard_ns = int(round(cfg.pace_guard * 1e9))
         self.period_ns = int(round(1e9 / self.robot.control_rate))
         self._msgs = convert.StateMessages(self.robot, cfg.frame_id)
         self._clock_msg = Clock()
@@ -466,7 +472,7 @@ class SimNode(Node):
 
     def _pace(self, executor: Any, deadline_ns: int) -> None:
         """Process callbacks until the wall-clock deadline, then spin on monotonic_ns."""
-        guard = 300_000
+        guard = self._guard_ns
         while True:
             remaining = deadline_ns - time.monotonic_ns()
             if remaining <= 0 or self._reset_pending:
