@@ -87,3 +87,29 @@ def test_clock_in_lockstep(graph: Graph, ros: RosClient) -> None:
     ns = [c.clock.sec * 10**9 + c.clock.nanosec for c in clocks]
     assert all(b > a for a, b in zip(ns, ns[1:], strict=False))
     assert all(v % 10_000_000 == 0 for v in ns)  # 100 Hz ticks
+
+
+def test_aux_rate_decimates_joint_states_and_wrench(graph: Graph, ros: RosClient) -> None:
+    """aux_rate 100 Hz on the 1 kHz elbow: robot_state every tick, joint_states and
+    interaction_wrench on every tenth tick only (stamps on the 10 ms grid)."""
+    from geometry_msgs.msg import WrenchStamped
+    from sensor_msgs.msg import JointState
+
+    states = ros.collector(RobotState, contract.ROBOT_STATE, contract.control_qos(1000))
+    joints = ros.collector(JointState, contract.JOINT_STATES, contract.control_qos(1000))
+    wrench = ros.collector(WrenchStamped, contract.INTERACTION_WRENCH,
+                           contract.control_qos(1000))
+    sim = graph.start('sim_node', name='sim', params={
+        'robot': 'elbow', 'patient': 'none', 'mode': 'lockstep', 'aux_rate': 100.0,
+        'lockstep_timeout': 5.0})
+    ros.wait_for_publisher(contract.ROBOT_STATE)
+    echo = graph.start(ECHO, name='echo')
+    by_tick = _states_until(ros, states, 300)
+    echo.stop()
+    assert sim.stop() == 0
+    ros.spin_for(0.3)
+    assert all(t in by_tick for t in range(301))
+    ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in joints]
+    assert ns and all(v % 10_000_000 == 0 for v in ns), ns[:5]
+    assert 28 <= len(joints) <= len(states) // 10 + 1, (len(joints), len(states))
+    assert abs(len(wrench) - len(joints)) <= 1

@@ -143,6 +143,10 @@ class SimNodeConfig:
         'description': 'joint positions at reset (empty: the robot home posture)',
         'unit': 'rad | m'})
     frame_id: str = field(default='', metadata={'description': 'RobotState header frame'})
+    aux_rate: float = field(default=0.0, metadata={
+        'description': 'rate of joint_states and interaction_wrench (tools, recording); '
+                       '0 = every tick like robot_state, which always carries everything',
+        'unit': 'Hz', 'range': (0.0, 10000.0)})
     pace_guard: float = field(default=0.0003, metadata={
         'description': 'real time: the last part of each period is waited out by spinning '
                        'on the monotonic clock instead of sleeping in the executor (timer '
@@ -209,6 +213,8 @@ class SimNode(Node):
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
         self._guard_ns = int(round(cfg.pace_guard * 1e9))
+        self._aux_every = (max(1, int(round(self.robot.control_rate / cfg.aux_rate)))
+                           if cfg.aux_rate > 0.0 else 1)
         self.period_ns = int(round(1e9 / self.robot.control_rate))
         self._msgs = convert.StateMessages(self.robot, cfg.frame_id)
         self._clock_msg = Clock()
@@ -393,8 +399,9 @@ class SimNode(Node):
         self.pub_state.publish(out.state)
         if self._local is not None and not self.lockstep:
             self._answer_local()   # real time: answer at once, with the newest target
-        self.pub_joint.publish(out.joints)
-        self.pub_wrench.publish(out.wrench)
+        if state.tick % self._aux_every == 0:
+            self.pub_joint.publish(out.joints)
+            self.pub_wrench.publish(out.wrench)
 
     def _diagnostics(self, now: float) -> None:
         elapsed = now - self._window_t
