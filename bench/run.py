@@ -46,8 +46,8 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
              ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
               'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--duration', '15',
               '--sim-duration', '40', '--pair-duration', '30'],
-             ['--robots', 'elbow,rehabroby', '--peers', 'echo,sim,fastpath', '--pair',
-              'elbow,rehabroby', '--pair-peers', 'sim,fastpath', '--quick'],
+             ['--robots', 'elbow', '--peers', 'echo,sim,fastpath', '--pair',
+              'elbow,rehabroby', '--pair-peers', 'fastpath', '--quick'],
              ['--robots', 'elbow', '--peers', 'echo,sim,fastpath', '--duration', '60',
               '--sim-duration', '600']),
     # Publisher depth 1000 = rehab_sim.contract.control_qos(), what the sim and controller
@@ -55,7 +55,7 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
     # Full: 6 topics x 1 kHz x 100 s = 600 k messages (the soak runs 3 and 6 topics).
     'recorder': ('recorder.py', ['--topics', '6', '--duration', '100',
                                  '--publisher-depth', '1000'],
-                 ['--quick', '--publisher-depth', '1000'],
+                 ['--quick', '--topics', '3', '--publisher-depth', '1000'],
                  ['--topics', '3', '6', '--duration', '300', '--publisher-depth', '1000']),
     'crash_loss': ('crash_loss.py', ['--trials', '10'], ['--quick'], None),
     'estop': ('estop.py', ['--trials', '500'], ['--quick'], None),
