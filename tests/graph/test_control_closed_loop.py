@@ -14,10 +14,9 @@ from typing import Any
 import numpy as np
 
 from rehab_interfaces.msg import ControllerStatus, SessionState
-from rehab_interfaces.srv import StartSession
 from rehab_sim import contract
-from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
+from tests.support.session_steps import start_when_ready, wait_done
 
 
 @dataclass
@@ -49,16 +48,8 @@ def run_session(graph: Graph, ros: RosClient, robot: str, controller: str, patie
                         **(controller_params or {})})
     states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
     status = ros.collector(ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos())
-    ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
-                   timeouts.NODE_START, 'supervisor READY')
-    res = ros.call(StartSession, 'start_session', StartSession.Request(
-        session_id='closed-loop', protocol='test', subject_id='p1', mode=mode, trial=1))
-    assert res.success, res.message
-    ros.spin_until(lambda: states[-1].state in (SessionState.STATE_DONE,
-                                                SessionState.STATE_ESTOP,
-                                                SessionState.STATE_FAULT),
-                   run_time, 'the end of the session')
-    assert states[-1].state == SessionState.STATE_DONE, states[-1].reason
+    start_when_ready(ros, states, mode, 'closed-loop')
+    wait_done(ros, states, run_time)
     assert status, 'no controller/status received'
     return Session(status, states)
 

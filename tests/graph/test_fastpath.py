@@ -20,10 +20,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import ControllerStatus, EffortCommand, RobotState, SessionState
-from rehab_interfaces.srv import StartSession
 from rehab_sim import contract
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
+from tests.support.session_steps import start_when_ready, wait_done
 
 ROBOT = 'elbow'
 SIM = {'robot': ROBOT, 'patient': 'healthy', 'mode': 'lockstep', 'use_sim_time': False}
@@ -54,17 +54,8 @@ def run(graph: Graph, ros: RosClient, tmp_path: Path, fastpath: bool) -> dict[st
     robot = ros.collector(RobotState, contract.ROBOT_STATE, 10_000)
     diagnostics = ros.collector(DiagnosticArray, contract.DIAGNOSTICS, 10)
     start_graph(graph, tmp_path, fastpath)
-    ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
-                   timeouts.NODE_START, 'supervisor READY')
-    res = ros.call(StartSession, 'start_session', StartSession.Request(
-        session_id='fastpath', protocol='test', subject_id='p1',
-        mode=SessionState.MODE_PASSIVE, trial=1))
-    assert res.success, res.message
-    ros.spin_until(lambda: states[-1].state in (SessionState.STATE_DONE,
-                                                SessionState.STATE_ESTOP,
-                                                SessionState.STATE_FAULT),
-                   timeouts.SESSION, 'the end of the session')
-    assert states[-1].state == SessionState.STATE_DONE, states[-1].reason
+    start_when_ready(ros, states, SessionState.MODE_PASSIVE, 'fastpath')
+    wait_done(ros, states)
     # Tracking error from the controller's own reports (50 Hz on the robot clock; best
     # effort, so a loaded test process may miss some: the test readers cannot hold up a
     # lock-step graph that runs faster than real time).
@@ -101,11 +92,7 @@ def test_fastpath_obeys_the_estop(graph: Graph, ros: RosClient, tmp_path: Path) 
     states = ros.collector(SessionState, contract.SUPERVISOR_STATE, contract.latched_qos())
     commands = ros.collector(EffortCommand, contract.EFFORT_COMMAND, 10_000)
     start_graph(graph, tmp_path, fastpath=True)
-    ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
-                   timeouts.NODE_START, 'supervisor READY')
-    assert ros.call(StartSession, 'start_session', StartSession.Request(
-        session_id='fastpath', protocol='test', subject_id='p1',
-        mode=SessionState.MODE_PASSIVE, trial=1)).success
+    start_when_ready(ros, states, SessionState.MODE_PASSIVE, 'fastpath')
     ros.spin_until(lambda: any(c.state == SessionState.STATE_RUNNING
                                and np.any(np.abs(c.effort) > 0) for c in commands),
                    timeouts.MESSAGE, 'a non-zero command while RUNNING')

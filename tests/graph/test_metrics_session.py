@@ -9,12 +9,13 @@ from pathlib import Path
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import Metrics, SessionState
-from rehab_interfaces.srv import StartSession, Summary
+from rehab_interfaces.srv import Summary
 from rehab_metrics.cli import analyze
 from rehab_metrics.core.bag import BagReader
 from rehab_sim import contract
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
+from tests.support.session_steps import start_when_ready, wait_done
 
 RECORDER_STOP = '/recorder/stop'
 TOPICS = (contract.ROBOT_STATE, contract.TARGET, contract.SUPERVISOR_STATE,
@@ -50,17 +51,8 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
                    for t in TOPICS)
 
     ros.spin_until(recorder_subscribed, timeouts.NODE_START, 'the recorder subscriptions')
-    ros.spin_until(lambda: bool(states) and states[-1].state == SessionState.STATE_READY,
-                   timeouts.NODE_START, 'supervisor READY')
-    res = ros.call(StartSession, 'start_session', StartSession.Request(
-        session_id='metrics-live', protocol='test', subject_id='p7',
-        mode=SessionState.MODE_PASSIVE, trial=1))
-    assert res.success, res.message
-    ros.spin_until(lambda: states[-1].state in (SessionState.STATE_DONE,
-                                                SessionState.STATE_ESTOP,
-                                                SessionState.STATE_FAULT),
-                   timeouts.SESSION, 'the end of the session')
-    assert states[-1].state == SessionState.STATE_DONE, states[-1].reason
+    start_when_ready(ros, states, SessionState.MODE_PASSIVE, 'metrics-live', 'p7')
+    wait_done(ros, states)
     done_at = _stamp_s(states[-1])
 
     live: dict = {}
