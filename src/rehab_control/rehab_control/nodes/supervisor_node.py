@@ -135,6 +135,7 @@ class SupervisorNode(Node):
         self.rejected = 0
         self.last_publish_wall = 0.0
         self.last_diag_wall = 0.0
+        self.init_wall: float | None = None   # monotonic time of the last 'not READY' log
         self.last_estop_wall: float | None = None
         # After a reset of our e-stop the driver keeps reporting STATUS_ESTOP until it has
         # seen the new state (and states from before it saw our e-stop, without the bit,
@@ -242,6 +243,19 @@ class SupervisorNode(Node):
             self.get_logger().warning(self.suspect[topic])
             self._confirm_dead(time.monotonic())
 
+    def _data_asserts_liveliness(self, topic: str) -> None:
+        """A message is its writer's liveliness assertion (AUTOMATIC liveliness).
+
+        Without this a publisher whose first liveliness event never reached us (seen once
+        in CI on a loaded machine: data flowing, no event, READY never entered), or one that
+        left the graph cache for a moment and came back, would block READY for ever.
+        A loss already reported stays with :meth:`_on_liveliness` and its confirmation.
+        """
+        if not self.ever_alive[topic]:
+            self.ever_alive[topic] = True
+            self.discovered[topic] = True
+            self.get_logger().info(f'{topic} publisher alive (its data arrived first)')
+
     def _confirm_window(self) -> float:
         """How long a lost publisher's data must be silent before the loss counts, s.
 
@@ -271,6 +285,7 @@ class SupervisorNode(Node):
             self._estop(f'malformed robot_state: {exc}')
             return
         self.watchdog.feed('robot_state', now)
+        self._data_asserts_liveliness('robot_state')
         self.last_state = sample
         self.last_state_msg_stamp = msg.header.stamp
         self.states[sample.key] = sample
@@ -325,6 +340,7 @@ class SupervisorNode(Node):
 
     def _on_command(self, msg: EffortCommand) -> None:
         self.watchdog.feed('effort_command', time.monotonic())
+        self._data_asserts_liveliness('effort_command')
         eff = np.asarray(msg.effort, dtype=float)
         if eff.shape != (len(self.spec.joint_names),) or not np.all(np.isfinite(eff)):
             self.rejected += 1
@@ -417,8 +433,21 @@ class SupervisorNode(Node):
             rest = robot_at_rest(self.last_state.velocity, self.cfg.rest_velocity)
             safe = not check_limits(self.limits, self.last_state.position,
                                     self.last_state.velocity)
-            if rest and safe and not self._control_alive(now):
+            control = self._control_alive(now)
+            if rest and safe and not control:
                 self._event(Event.INITIALIZED, 'robot at rest within its limits, controller up')
+                self.init_wall = None
+                return
+            # Say what READY waits for, 5 s after INITIALIZING and every 5 s after that.
+            if self.init_wall is None:
+                self.init_wall = now
+            elif now - self.init_wall >= 5.0:
+                self.init_wall = now
+                why = [w for w in (
+                    '' if rest else 'robot moving (|v| > '
+                                    f'{self.cfg.rest_velocity:g} rad/s)',
+                    '' if safe else 'robot outside its limits', control) if w]
+                self.get_logger().warning('not READY yet: ' + '; '.join(why))
 
     def _publish_diagnostics(self, now: float) -> None:
         self.last_diag_wall = now
