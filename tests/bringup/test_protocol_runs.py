@@ -19,23 +19,17 @@ SHORT_TIMEOUT = 900.0
 
 #: Protocols whose expected outcome does not hold yet because of a node's behaviour (not
 #: the runner's): xfail with the reason, so the run still shows what happens.
-KNOWN = {
-    'arm-reaching': 'both models act as the same PD controller: with Gamma = 10 one pass '
-                    'learns a ~0.001 N feed-forward against a 0.01 N PD force, so the '
-                    'verdict follows the patient noise each trial sees (with the hand '
-                    'force applied as J^T f_r, short: 0.728 vs 0.745 mm, a pass by 2 %; '
-                    'earlier full runs 4.65 vs 4.70 mm pass, 4.74 vs 4.72 mm fail)',
-}
+KNOWN: dict[str, str] = {}
 
 #: Known failures whose verdict is decided by noise (it passes or fails from run to run):
 #: their xfail is not strict.
-NOISY = {'arm-reaching'}
+NOISY: set[str] = set()
 
 
 #: Short variants CI runs (one or more per seed, the quickest); every other short variant
 #: is marked slow and runs on demand with `pytest -m slow tests/bringup`, so that the whole
 #: CI stays well inside 30 minutes on a 2-core machine.
-CI_SHORT = {'elbow-impedance', 'rehabroby-dob', 'lowerlimb-impact'}
+CI_SHORT = {'elbow-impedance', 'rehabroby-dob', 'arm-reaching', 'lowerlimb-impact'}
 
 
 def _short_params(names: list[str]) -> list:  # noqa: ANN001

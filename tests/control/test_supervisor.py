@@ -156,6 +156,17 @@ def test_below_epsilon_at_the_check_stays_running() -> None:
     assert sup.deviation == pytest.approx(0.999 * EPS)
 
 
+def test_reasons_give_a_hand_deviation_in_mm() -> None:
+    sup = in_state(State.RUNNING)
+    start = sup.history[-1].t
+    tr = sup.update(start + 2.0, [0.0, 0.35], [0.0, 0.3145], task_space=True)
+    assert tr is not None and tr.accepted
+    assert tr.reason == 'deviation 35.5 mm >= epsilon 26.2 mm at the periodic check'
+    sup = in_state(State.RUNNING)
+    tr = sup.update(sup.history[-1].t + 2.0, [0.0], [0.0355])
+    assert tr is not None and 'deviation 2.03 deg >= epsilon 1.50 deg' in tr.reason
+
+
 def test_min_assist_time_holds_the_assistance() -> None:
     sup = Supervisor(SupervisorConfig(min_assist_time=0.5, check_period=1.0))
     for ev in PATHS[State.RUNNING]:

@@ -577,3 +577,61 @@ def test_full_matrix_feedback_gains() -> None:
     with pytest.raises(PatientError, match='kp has 3 values'):
         VirtualPatient(load_profile('healthy', {'kp': [1.0, 2.0, 3.0]}), 2, DT, 0,
                        ['revolute', 'revolute'], [1.0, 1.0])
+
+
+def test_restarted_noise_is_the_same_stream_whatever_the_idle_time_before_it() -> None:
+    """Two runs of one subject that start the exercise after different idle times see the
+    same motor noise from the start on (fair A/B comparisons, seed 003 ch. 5)."""
+    from rehab_sim.core.sim import Simulator
+    profile = load_profile('arm_impaired')
+    arm = Simulator('planar_arm')
+    zero = np.zeros(2)
+    home = np.array([0.6, 1.6])   # rad, a posture in the planar arm's range
+
+    def noise_after_start(idle_steps: int, late_steps: int, n: int) -> np.ndarray:
+        pat = arm.make_patient(profile, 7)
+        pat.reset()
+        for k in range(idle_steps + late_steps):
+            pat.step(pat.dt * k, home, zero, home, zero, zero, zero)
+        # The start is learned of late_steps after it happened.
+        pat.restart_noise(late_steps)
+        out = []
+        for k in range(n):
+            pat.step(pat.dt * k, home, zero, home, zero, zero, zero)
+            out.append(pat.involuntary_effort.copy())
+        return np.array(out)
+
+    a = noise_after_start(500, 0, 300)
+    b = noise_after_start(1800, 0, 300)
+    np.testing.assert_array_equal(a, b)
+    # Learned of 5 steps late: the stream is where it would be 5 steps after the start.
+    c = noise_after_start(1200, 5, 295)
+    np.testing.assert_allclose(c, a[5:], rtol=0, atol=1e-15)
+    assert float(np.std(a)) > 0.0   # the noise is on (variance 0.001 N*m^2)
+    with pytest.raises(PatientError, match='elapsed_steps'):
+        arm.make_patient(profile, 7).restart_noise(-1)
+
+
+def test_simulator_holds_the_noise_until_the_exercise_starts() -> None:
+    """patient_noise_from_start: the limb stays put before the start whatever the idle
+    time, and the noise runs from the start on."""
+    from rehab_sim.core.sim import SimConfig, Simulator
+    sim = Simulator('planar_arm', SimConfig(patient_noise_from_start=True))
+    pat = sim.make_patient(load_profile('arm_impaired'), 3)
+    sim.set_patient(pat)
+    q0 = sim.reset().position.copy()
+    for _ in range(300):
+        st = sim.step()
+        assert not np.any(pat.involuntary_effort)
+    np.testing.assert_array_equal(st.position, q0)
+    sim.restart_patient_noise(st.time - 0.01)     # the start was 10 ms ago
+    moved = []
+    for _ in range(300):
+        moved.append(float(np.abs(sim.step().position - q0).max()))
+    assert np.any(pat.involuntary_effort) and moved[-1] > 0.0
+    with pytest.raises(Exception, match='after the current sim time'):
+        sim.restart_patient_noise(sim.state.time + 1.0)
+    # A reset holds it again.
+    sim.reset()
+    sim.step()
+    assert not np.any(pat.involuntary_effort)

@@ -21,7 +21,7 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -48,6 +48,7 @@ STARTUP_TIMEOUT = 180.0     # s: every node up, discovered and its services list
 READY_TIMEOUT = 60.0        # s: supervisor READY once the robot state flows
 CALL_TIMEOUT = 15.0         # s: one service answer
 CLOCK_STALL_TIMEOUT = 30.0  # s of wall time without the sim clock advancing
+CATCH_UP_TIMEOUT = 30.0    # s: the metrics node's input reaching the end of the trial
 DEFAULT_JOBS = 2 if (os.cpu_count() or 1) >= 2 else 1
 
 
@@ -334,7 +335,7 @@ class Runner:
                     c.call(Trigger, stop_srv, timeout=CALL_TIMEOUT, check=check)
                 except TimeoutError as exc:
                     self.progress.message(f'  stop_session: {exc}')
-            summary = c.summary(summary_srv, timeout=CALL_TIMEOUT * 2)
+            summary = self._caught_up_summary(summary_srv, c.watch.sim_time, check)
             rec_stop = c.find_service('recorder', 'stop')
             if rec_stop:
                 try:
@@ -362,6 +363,39 @@ class Runner:
         if self.group is None:
             return ''
         return f' (node logs in {self.group.log_dir})'
+
+    def _caught_up_summary(self, srv: str, end: float,
+                           check: Callable[[], None]) -> dict[str, Any]:
+        """The metrics summary once the metrics node has received robot_state and target
+        up to ``end`` (robot time the trial ended at, s).
+
+        A lock-step graph runs faster than real time, and the metrics node's readers may be
+        a fraction of a second behind the loop; a summary taken at once then misses the end
+        of the exercise (seen: 0.3 s of 8 s, which moved a hand RMS error by 15 %). Waits at
+        most CATCH_UP_TIMEOUT, then takes what there is and says so in ``_catch_up``.
+        """
+        c = self.client
+        deadline = time.monotonic() + CATCH_UP_TIMEOUT
+        while True:
+            summary = c.summary(srv, timeout=CALL_TIMEOUT * 2)
+            newest = summary.get('input', {}).get('newest', {}) if isinstance(
+                summary.get('input'), Mapping) else {}
+            reached = [v for v in (newest.get('robot_state'), newest.get('target'))
+                       if isinstance(v, (int, float))]
+            behind = end - min(reached) if len(reached) == 2 else math.inf
+            if math.isnan(end) or behind <= 1e-9:
+                summary['_catch_up'] = {'caught_up': True, 'behind': 0.0}
+                return summary
+            if time.monotonic() > deadline:
+                self.progress.message(f'  metrics node still {behind:.3f} s of robot time '
+                                      f'behind the end of the trial after '
+                                      f'{CATCH_UP_TIMEOUT:.0f} s: summary taken as it is')
+                summary['_catch_up'] = {'caught_up': False, 'behind': behind}
+                return summary
+            end_wait = time.monotonic() + 0.2
+            while time.monotonic() < end_wait:
+                check()
+                c.spin_once(0.05)
 
     def _wait_end(self, trial: TrialPlan, t0: float) -> None:
         c = self.client

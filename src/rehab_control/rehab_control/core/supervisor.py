@@ -165,6 +165,14 @@ class SupervisorConfig:
                 raise ValueError(f'SupervisorConfig.{f} must be finite and >= 0, got {v}')
 
 
+def _show_deg(value: float) -> str:
+    return f'{math.degrees(value):.2f} deg'
+
+
+def _show_mm(value: float) -> str:
+    return f'{1000.0 * value:.1f} mm'
+
+
 class Ramp:
     """A weight moving between 0 and 1 at the constant rate ``1 / duration`` (1/s).
 
@@ -326,12 +334,16 @@ class Supervisor:
         return self.handle(Event.RESET, t, reason or 'reset')
 
     def update(self, t: float, target: Sequence[float] | FloatArray,
-               position: Sequence[float] | FloatArray) -> Transition | None:
+               position: Sequence[float] | FloatArray,
+               task_space: bool = False) -> Transition | None:
         """One tick with a matched target and position at session time ``t``.
 
         Runs the seed's deviation logic in modes 1 and 2 and returns the transition it made,
-        if any. The assistance time is accumulated on leaving ASSISTING.
+        if any. The assistance time is accumulated on leaving ASSISTING. ``task_space``:
+        the coordinates are metres (a hand position), which the reasons then report in mm
+        instead of degrees.
         """
+        show = _show_mm if task_space else _show_deg
         if self.state is State.RUNNING and self.mode in DEVIATION_MODES:
             if t >= self._next_check:
                 self.deviation = deviation(target, position)
@@ -341,15 +353,15 @@ class Supervisor:
                     self._next_check += self.config.check_period
                 if self.deviation >= self.config.epsilon:
                     return self.handle(Event.DEVIATION, t, (
-                        f'deviation {math.degrees(self.deviation):.2f} deg >= epsilon '
-                        f'{math.degrees(self.config.epsilon):.2f} deg at the periodic check'))
+                        f'deviation {show(self.deviation)} >= epsilon '
+                        f'{show(self.config.epsilon)} at the periodic check'))
         elif self.state is State.ASSISTING:
             self.deviation = deviation(target, position)
             long_enough = t - self._assist_start >= self.config.min_assist_time
             if self.deviation < self.config.epsilon and long_enough:
                 return self.handle(Event.RECOVERED, t, (
-                    f'deviation {math.degrees(self.deviation):.2f} deg back below epsilon '
-                    f'{math.degrees(self.config.epsilon):.2f} deg'))
+                    f'deviation {show(self.deviation)} back below epsilon '
+                    f'{show(self.config.epsilon)}'))
         return None
 
     def current_assistance_time(self, t: float) -> float:

@@ -332,7 +332,7 @@ class SupervisorNode(Node):
             if pos.shape != target.position.shape:
                 self.rejected += 1
                 return
-            tr = s.update(sample.t, target.position, pos)
+            tr = s.update(sample.t, target.position, pos, target.space == Target.SPACE_TASK)
             if tr is not None:
                 self._log(tr)
         elif self.seen_active_target and target.progress >= 1.0:

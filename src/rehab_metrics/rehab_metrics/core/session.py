@@ -1080,7 +1080,11 @@ class SessionAnalyzer:
                       'late': self.late, 'untracked_samples': self.untracked,
                       'unpaired_samples': self.unpaired,
                       'missing_ticks': self.missing_ticks,
-                      'duplicate_states': self.duplicates},
+                      'duplicate_states': self.duplicates,
+                      # Newest stamp received per per-tick stream (s; None: none yet): how
+                      # far the input reached when this summary was taken.
+                      'newest': {k.name.lower(): (v if math.isfinite(v) else None)
+                                 for k, v in self._newest_tick.items()}},
             'config': {'analyzer': _config_dict(self.config),
                        'notes': _config_dict(self.judge_config)},
         }

@@ -697,6 +697,7 @@ class VirtualPatient:
         self._rng = np.random.default_rng(self.seed)
         self._tremor_phase = self._rng.uniform(0.0, 2.0 * math.pi, n)
         self._noise = np.zeros(n)
+        self._noise_on = True
         self._k = 0
         self._t0: float | None = None
         self.slacking = np.ones(n)
@@ -706,6 +707,31 @@ class VirtualPatient:
         self.passive_effort = np.zeros(n)
         self.involuntary_effort = np.zeros(n)
         self.effort = np.zeros(n)
+
+    def hold_noise(self) -> None:
+        """Motor noise off (zero) until :meth:`restart_noise`."""
+        self._noise_on = False
+        self._noise = np.zeros(self.n_joints)
+
+    def restart_noise(self, elapsed_steps: int = 0) -> None:
+        """Restart the motor noise as if it had been reset ``elapsed_steps`` steps ago.
+
+        Lets the conditions of a comparison see the same noise from the exercise start
+        (seed 003's inertial vs non-inertial runs), whatever the idle time before it: the
+        generator is seeded again and the band-limited noise advanced by the steps that
+        have passed since that start (the caller learns of it a few ticks late).
+        Tremor, fatigue and slacking are left alone.
+        """
+        if elapsed_steps < 0:
+            raise PatientError(f'elapsed_steps must be >= 0, got {elapsed_steps}',
+                               'elapsed_steps')
+        self._rng = np.random.default_rng([self.seed, 1])
+        self._noise = np.zeros(self.n_joints)
+        self._noise_on = True
+        if self.profile.voluntary:   # step() draws the noise only for a voluntary person
+            for _ in range(elapsed_steps):
+                self._noise = self._noise_a * self._noise + self._noise_b * \
+                    self._rng.standard_normal(self.n_joints)
 
     def _weight(self, q: FloatArray) -> FloatArray:
         """Impairment weight w(x) in [min_weight, 1] (seed 003 section 5.2.3)."""
@@ -758,8 +784,9 @@ class VirtualPatient:
 
         tremor = self._tremor_amp * np.sin(self._tremor_w * t + self._tremor_phase)
         if p.voluntary:
-            self._noise = self._noise_a * self._noise + self._noise_b * \
-                self._rng.standard_normal(self.n_joints)
+            if self._noise_on:
+                self._noise = self._noise_a * self._noise + self._noise_b * \
+                    self._rng.standard_normal(self.n_joints)
             involuntary = tremor + self._noise
             voluntary = self._voluntary(t, q, qd, q_d, qd_d, qdd_d, robot_effort)
         else:

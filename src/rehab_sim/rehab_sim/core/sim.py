@@ -130,6 +130,11 @@ class SimConfig:
         noise_seed: seed of the sensor-noise generator.
         lengths: adjustable segment lengths, m, ((name, value), ...) (RobotSpec.length_params).
         initial_position: joint positions at reset (empty: the robot's home posture).
+        patient_noise_from_start: the person's motor noise is off from a reset until
+            :meth:`Simulator.restart_patient_noise` names the exercise start, and runs from
+            there as one seeded stream: every condition of a comparison sees the same
+            noise, and the idle time before the start (which varies from run to run) no
+            longer lets the noise move the limb off its starting posture.
     """
 
     watchdog_timeout: float = 0.05
@@ -140,6 +145,7 @@ class SimConfig:
     noise_seed: int = 0
     lengths: tuple[tuple[str, float], ...] = ()
     initial_position: tuple[float, ...] = ()
+    patient_noise_from_start: bool = False
 
     def __post_init__(self) -> None:
         checks = {
@@ -652,6 +658,8 @@ class Simulator:
         self.patient = patient
         if patient is not None:
             patient.reset()
+            if self.config.patient_noise_from_start:
+                patient.hold_noise()
 
     # -- inputs ----------------------------------------------------------------------------
     def reset(self, position: Sequence[float] | None = None) -> SimState:
@@ -686,6 +694,8 @@ class Simulator:
         self._warn0 = int(self.data.warning[self._badqacc].number)
         if self.patient is not None:
             self.patient.reset()
+            if self.config.patient_noise_from_start:
+                self.patient.hold_noise()
         self.state = self._snapshot(int(Status.WATCHDOG))
         return self.state
 
@@ -762,6 +772,17 @@ class Simulator:
                 raise SimConfigError(f'disturbance effort for {name} is not finite')
             e[self._names.index(name)] = value
         self.disturbances.hold(e)
+
+    def restart_patient_noise(self, origin: float) -> None:
+        """Restart the person's motor noise at sim time ``origin`` (s, <= now), e.g. the
+        exercise start: see :meth:`VirtualPatient.restart_noise`. No patient: no-op."""
+        if self.patient is None:
+            return
+        elapsed = float(self.state.time) - float(origin)
+        if not math.isfinite(elapsed) or elapsed < -1e-9:
+            raise SimConfigError(f'noise origin {origin} s is after the current sim time '
+                                 f'{self.state.time} s')
+        self.patient.restart_noise(int(round(max(elapsed, 0.0) / self.robot.physics_dt)))
 
     def set_estop(self, active: bool) -> None:
         """E-stop from the supervisor: safe damping while active (safety in depth)."""

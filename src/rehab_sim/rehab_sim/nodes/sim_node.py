@@ -118,6 +118,11 @@ class SimNodeConfig:
         'description': "time base of the disturbance schedule: 'session' (start counts from "
                        "the supervisor's first RUNNING, the exercise start) or 'sim' (from "
                        "tick 0)"})
+    patient_noise_clock: str = field(default='session', metadata={
+        'description': "'session': the virtual patient's motor noise is off until the "
+                       "exercise starts (the first active target) and runs from there as one "
+                       "seeded stream, so every condition of a comparison sees the same "
+                       "noise along the exercise; 'sim': one stream from tick 0"})
     safe_damping_gain: float = field(default=0.5, metadata={
         'description': 'safe damping b = gain * effort_limit / velocity_limit',
         'range': (0.0, 10.0)})
@@ -200,11 +205,13 @@ class SimNode(Node):
                 soft_limit_margin=cfg.soft_limit_margin,
                 force_noise=cfg.force_noise, noise_seed=cfg.noise_seed,
                 lengths=tuple(sorted(lengths.items())),
-                initial_position=cfg.initial_position)
+                initial_position=cfg.initial_position,
+                patient_noise_from_start=cfg.patient_noise_clock == 'session')
             self.sim = Simulator(self.robot, sim_cfg, None, cfg.disturbance)
-            if cfg.disturbance_clock not in ('session', 'sim'):
-                raise SimConfigError("disturbance_clock must be 'session' or 'sim', got "
-                                     f'{cfg.disturbance_clock!r}')
+            for key in ('disturbance_clock', 'patient_noise_clock'):
+                if getattr(cfg, key) not in ('session', 'sim'):
+                    raise SimConfigError(f"{key} must be 'session' or 'sim', got "
+                                         f'{getattr(cfg, key)!r}')
             if cfg.disturbance_clock == 'session':
                 self.sim.disturbances.wait_for_origin()
             self.sim.set_patient(self._make_patient(cfg.patient, cfg.patient_seed,
@@ -212,6 +219,8 @@ class SimNode(Node):
         except (SimConfigError, DisturbanceError, PatientError) as exc:
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
+        self.noise_on_session = cfg.patient_noise_clock == 'session'
+        self._noise_pending = self.noise_on_session   # until the exercise's first target
         self._guard_ns = int(round(cfg.pace_guard * 1e9))
         self._aux_every = (max(1, int(round(self.robot.control_rate / cfg.aux_rate)))
                            if cfg.aux_rate > 0.0 else 1)
@@ -319,6 +328,13 @@ class SimNode(Node):
             self._target_hook(msg)   # the hosted controller holds it before we count it
         self._target_seen = True
         self._target_stamp_ns = convert.time_to_ns(msg.header.stamp)
+        if self._noise_pending and msg.active:
+            # The exercise starts with the first active target (its tick's stamp): the
+            # patient's motor noise runs from there (patient_noise_clock 'session').
+            self._noise_pending = False
+            origin = 1e-9 * self._target_stamp_ns
+            now = float(self.sim.state.time)
+            self.sim.restart_patient_noise(origin if 0.0 <= origin <= now else now)
         try:
             task, pos, vel, acc = convert.target_from_msg(msg, self.robot)
             self.sim.set_target(pos, vel, acc, task_space=task)
@@ -361,6 +377,7 @@ class SimNode(Node):
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.sim.reset()
+        self._noise_pending = self.noise_on_session
         self._answered_tick = -1
         self._reset_pending = True
         self._started = False

@@ -12,11 +12,10 @@ mode: active_assist
 controller:
   name: internal_model
   # Seed 003 sec. 5.3 comparison gains: K_rp = diag(1.8) N/m, K_rd = diag(0.3) N*s/m,
-  # Gamma = diag(10) used as in eq. 5.10-5.11 (theta_hat' = -Gamma^-1 Y^T s). Read that way,
-  # Gamma = 10 learns almost nothing in one pass of 8 reaches (learned feed-forward ~0.001 N
-  # against ~0.01 N of PD force and ~1 N of missing arm inertia force), so the two models act
-  # as the same PD controller; the seed also calls Gamma "the adaptation rate" (after eq.
-  # 5.10), which would read as gamma = 0.1 here. Kept at the literal eq. 5.10 value.
+  # Gamma = diag(10) s, used as in eq. 5.10-5.11 (theta_hat' = -Gamma^-1 Y^T s, Gamma "the
+  # learning time constant" of Fig. 5.3). At that rate one pass of the reaches learns a few
+  # hundredths of the missing arm inertia, so the two models differ by about 1 % in hand
+  # error; the conditions at Gamma = 0.01 s show the difference once both learn.
   gains: {kp: [1.8], kd: [0.3], gamma: 10.0, model: inertial}
 trajectory:
   exercise: arm_centre_out
@@ -25,6 +24,12 @@ patient:
   profile: arm_impaired
   subjects: 1
   seed: 500
+supervisor:
+  # Seed 003's experiment has no deviation-triggered assistance (that is seed 002's): a
+  # position-control assistance would replace the controllers being compared. epsilon =
+  # 0.1 m keeps the supervisor's check as a safety net only (largest hand error measured
+  # without any assistance: 44 mm).
+  epsilon: 0.1
 trials:
   # The exercise lasts 16 s (8 targets out and back, 1 s min-jerk reaches, seed 003 sec.
   # 5.2.3); the trajectory starts 0.5-1.8 s after the trial clock, so the trial allows 3 s
@@ -33,15 +38,32 @@ trials:
   duration: 19.0
   repetitions: 1
   conditions:
+    # The seed's comparison (Fig. 5.4 gains, Gamma = 10) ...
     - name: inertial
-      vars: {inertial: 1}
+      vars: {inertial: 1, gamma: 10, robot: 1}
     - name: non-inertial
-      vars: {inertial: 0}
+      vars: {inertial: 0, gamma: 10, robot: 1}
       set: {controller.gains.model: non_inertial}
+    # ... the same at a fast learning rate (seed Fig. 5.3 varies it), where the
+    # difference between the models is large enough to see in the plots ...
+    - name: inertial-fast
+      vars: {inertial: 1, gamma: 0.01, robot: 1}
+      set: {controller.gains.gamma: 0.01}
+    - name: non-inertial-fast
+      vars: {inertial: 0, gamma: 0.01, robot: 1}
+      set: {controller.gains.gamma: 0.01, controller.gains.model: non_inertial}
+    # ... and the impaired arm on its own (seed Fig. 5.2, right).
+    - name: unassisted
+      vars: {robot: 0}
+      set: {controller.name: transparent, controller.gains: {}}
 expect:
-  - check: task_error_rms[inertial=1] < task_error_rms[inertial=0]
-    why: the inertial model compensates the impaired arm's dynamics (closer to the path)
-  - check: task_error_rms[inertial=1] < 0.05
+  - check: task_error_rms[inertial=1, gamma=10] < task_error_rms[inertial=0, gamma=10]
+    why: seed Fig. 5.4, the inertial model keeps the hand closer to the path
+  - check: task_error_rms[inertial=1, gamma=0.01] < 0.8 * task_error_rms[inertial=0, gamma=0.01]
+    why: learning fast, the inertial model learns what a position-only field cannot
+  - check: task_error_rms[inertial=1, gamma=0.01] < 0.5 * task_error_rms[robot=0]
+    why: the learned assistance at least halves the impaired arm's error
+  - check: task_error_rms[inertial=1, gamma=10] < 0.05
     why: the hand stays within a few cm of the 0.15 m reaches
 short:
   trials.duration: 11.0  # 4 targets out and back (8 s) + the same 3 s start-up margin
