@@ -155,3 +155,19 @@ def test_every_kind_builds_and_starts_at_the_current_position() -> None:
         assert np.all(np.isfinite(later)), kind
     with pytest.raises(ValueError, match='kind'):
         TrajectoryConfig(kind='spiral')
+
+
+def test_centre_out_approaches_home_only_when_the_hand_is_away_from_it() -> None:
+    """Over 1 mm from home a 1 s approach move comes first; within 1 mm the reaches start
+    at home (a sub-millimetre step, not a move that shifts the whole exercise by 1 s)."""
+    from rehab_control.nodes.trajectory_node import TrajectoryConfig, build_generator
+
+    cfg = TrajectoryConfig(kind='centre_out', home=(0.0, 0.35), radius=0.15, n_targets=4,
+                           seed=5)
+    near = build_generator(cfg, 2, np.array([0.0004, 0.3503]))
+    away = build_generator(cfg, 2, np.array([0.003, 0.35]))
+    assert near.duration == pytest.approx(8.0)        # 4 targets out and back, 1 s each
+    assert np.allclose(near.sample(0.0)[0], [0.0, 0.35])
+    assert away.duration == pytest.approx(9.0)
+    assert np.allclose(away.sample(0.0)[0], [0.003, 0.35])
+    assert np.allclose(away.sample(1.0)[0], [0.0, 0.35])

@@ -162,7 +162,8 @@ def build_generator(cfg: TrajectoryConfig, n: int, current: np.ndarray,
         rng = np.random.default_rng(cfg.seed) if cfg.seed >= 0 else None
         p2p = tr.center_out(home, cfg.radius, cfg.n_targets, cfg.reach_time, rng,
                             cfg.return_home, cfg.dwell)
-        if cfg.start_from_current and not np.allclose(home, current):
+        # Within 1 mm | 1 mrad of home the exercise starts there (no approach move).
+        if cfg.start_from_current and not np.allclose(home, current, rtol=0.0, atol=1e-3):
             pts = np.vstack([current, p2p.points])
             return tr.PointToPoint(pts, cfg.reach_time, cfg.dwell)
         return p2p
