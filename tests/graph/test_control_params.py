@@ -40,13 +40,14 @@ def double_array(name: str, values: list[float]) -> Parameter:
 
 def set_params(ros: RosClient, *params: Parameter) -> list[Any]:
     res = ros.call(SetParameters, '/controller/set_parameters',
-                   SetParameters.Request(parameters=list(params)))
+                   SetParameters.Request(parameters=list(params)),
+                   resend_every=timeouts.SERVICE_RESEND)
     return list(res.results)
 
 
 def get_array(ros: RosClient, name: str) -> list[float]:
     res = ros.call(GetParameters, '/controller/get_parameters',
-                   GetParameters.Request(names=[name]))
+                   GetParameters.Request(names=[name]), resend_every=timeouts.SERVICE_RESEND)
     return list(res.values[0].double_array_value)
 
 

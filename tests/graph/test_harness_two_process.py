@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 from rehab_interfaces.msg import EffortCommand, RobotState
@@ -28,11 +29,21 @@ def test_custom_message_and_service_cross_processes(graph: Graph, ros: RosClient
         msg.name = ['elbow']
         msg.position = [0.1 * tick]
         sent.append(msg)
-    # Publish one at a time and wait for each answer: no reliance on timing.
+    # Publish one at a time and wait for each answer: no reliance on timing. A reader the
+    # graph already lists may not have matched our writer yet (a volatile late joiner never
+    # gets what was sent before): the first state is repeated until it is answered.
     for msg in sent:
-        pub.publish(msg)
-        ros.spin_until(lambda m=msg: any(c.tick == m.tick for c in commands),
-                       timeouts.MESSAGE, f'the answer to tick {msg.tick}')
+        deadline = time.monotonic() + timeouts.MESSAGE
+        wait = timeouts.HANDSHAKE_RESEND if msg.tick == 0 else timeouts.MESSAGE
+        while True:
+            pub.publish(msg)
+            try:
+                ros.spin_until(lambda m=msg: any(c.tick == m.tick for c in commands),
+                               wait, f'the answer to tick {msg.tick}')
+                break
+            except TimeoutError:
+                if msg.tick != 0 or time.monotonic() > deadline:
+                    raise
 
     by_tick = {c.tick: c for c in commands}
     for msg in sent:
@@ -41,9 +52,11 @@ def test_custom_message_and_service_cross_processes(graph: Graph, ros: RosClient
         assert list(answer.name) == ['elbow']
         assert answer.effort[0] == -msg.position[0]
 
-    ok = ros.call(SetMode, 'set_mode', SetMode.Request(mode=1))
+    ok = ros.call(SetMode, 'set_mode', SetMode.Request(mode=1),
+                  resend_every=timeouts.SERVICE_RESEND)
     assert ok.success
-    refused = ros.call(SetMode, 'set_mode', SetMode.Request(mode=7))
+    refused = ros.call(SetMode, 'set_mode', SetMode.Request(mode=7),
+                       resend_every=timeouts.SERVICE_RESEND)
     assert not refused.success and 'unknown mode 7' in refused.message
 
     assert proc.stop() == 0, proc.log()

@@ -233,14 +233,33 @@ class RosClient:
         return received
 
     def call(self, srv_type: Any, name: str, request: Any | None = None,
-             timeout: float = timeouts.SERVICE_CALL) -> Any:
-        """Call a service, waiting (bounded) for it to appear and to answer."""
+             timeout: float = timeouts.SERVICE_CALL, resend_every: float | None = None) -> Any:
+        """Call a service, waiting (bounded) for it to appear and to answer.
+
+        ``resend_every`` (s, idempotent requests only, e.g. parameter services): send the
+        request again while no answer came. A server whose reply writer has not matched
+        this client's reader yet drops the answer ("failed to send response (timeout)",
+        seen in CI on a loaded machine), although the client already sees the server.
+        """
         client = self.node.create_client(srv_type, name)
         try:
             self.spin_until(client.service_is_ready, timeouts.NODE_START, f'service {name}')
-            future = client.call_async(request if request is not None else srv_type.Request())
-            self.spin_until(future.done, timeout, f'an answer from {name}')
-            return future.result()
+            req = request if request is not None else srv_type.Request()
+            futures = [client.call_async(req)]
+            deadline = time.monotonic() + timeout
+            while not any(f.done() for f in futures):
+                now = time.monotonic()
+                if now > deadline:
+                    raise TimeoutError(f'timed out after {timeout:.1f} s waiting for an '
+                                       f'answer from {name}')
+                step = deadline - now if resend_every is None else min(resend_every,
+                                                                       deadline - now)
+                end = now + step
+                while time.monotonic() < end and not any(f.done() for f in futures):
+                    self.executor.spin_once(timeout_sec=0.02)
+                if resend_every is not None and not any(f.done() for f in futures):
+                    futures.append(client.call_async(req))
+            return next(f for f in futures if f.done()).result()
         finally:
             self.node.destroy_client(client)
 

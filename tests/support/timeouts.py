@@ -12,3 +12,4 @@ SERVICE_CALL = 10.0      # a service answers once discovered
 SHUTDOWN = 10.0          # a node exits after SIGINT before it is killed
 SESSION = 240.0          # a shortened protocol run end to end
 HANDSHAKE_RESEND = 0.5   # a lock-step test plant repeats its first state this often
+SERVICE_RESEND = 2.0     # an idempotent service request is sent again after this long

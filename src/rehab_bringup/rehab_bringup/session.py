@@ -746,6 +746,9 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
                      f'{len(protocol.trials)} trial(s) on ROS domain {domains}'
                      f'{" namespace " + ns if ns else ""} -> {session_dir}')
     old_term = signal.signal(signal.SIGTERM, _raise_interrupt)
+    # Explicitly, not Python's default: a shell starts a background job (`&`) with SIGINT
+    # ignored, and the default handler then never comes (seen: `kill -INT` did nothing).
+    signal.signal(signal.SIGINT, _raise_interrupt)
     t0 = time.monotonic()
     aborted = False
     try:
