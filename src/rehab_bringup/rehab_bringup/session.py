@@ -293,6 +293,7 @@ class Runner:
         check = self._check_alive
         c.reset_watch(use_clock=self.lockstep)
         names = {name for s in specs for name in (s.nodes or [s.name])}
+        started = False
         try:
             c.spin_until(lambda: names <= c.node_names(), STARTUP_TIMEOUT,
                          f'nodes {sorted(names)} to appear', check)
@@ -320,6 +321,7 @@ class Runner:
             while True:  # the supervisor may still be initialising: retry until READY
                 res = c.call(StartSession, start_srv, req, CALL_TIMEOUT, check)
                 if res.success:
+                    started = True
                     break
                 if time.monotonic() > deadline:
                     raise SessionError(f'supervisor refused start_session: {res.message}')
@@ -343,6 +345,10 @@ class Runner:
                 except TimeoutError as exc:
                     self.progress.message(f'  recorder stop: {exc}')
         except TimeoutError as exc:
+            if not started:
+                # Nothing of the exercise ran yet (seen: a runner that never discovered the
+                # supervisor's start_session in 180 s): a fresh graph is worth a try.
+                raise _RestartTrial(f'{exc}{self._log_hint()}') from exc
             raise SessionError(f'{exc}{self._log_hint()}') from exc
         return summary, c.watch
 
