@@ -111,5 +111,8 @@ def test_aux_rate_decimates_joint_states_and_wrench(graph: Graph, ros: RosClient
     assert all(t in by_tick for t in range(301))
     ns = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in joints]
     assert ns and all(v % 10_000_000 == 0 for v in ns), ns[:5]
-    assert 28 <= len(joints) <= len(states) // 10 + 1, (len(joints), len(states))
+    # Lock-step repeats tick 0 (state and joint_states) until it is answered, so ticks
+    # and stamps are counted once each (CI: 47 joint_states, tick 0 twice, 457 states).
+    ticks = {m.tick for m in states}
+    assert 28 <= len(set(ns)) <= len(ticks) // 10 + 2, (len(set(ns)), len(ticks))
     assert abs(len(wrench) - len(joints)) <= 1
