@@ -219,8 +219,8 @@ class SimNode(Node):
         except (SimConfigError, DisturbanceError, PatientError) as exc:
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
-        self.noise_on_session = cfg.patient_noise_clock == 'session'
-        self._noise_pending = self.noise_on_session   # until the exercise's first target
+        # Until the exercise's first target (patient_noise_clock 'session').
+        self._noise_pending = self.sim.config.patient_noise_from_start
         self._guard_ns = int(round(cfg.pace_guard * 1e9))
         self._aux_every = (max(1, int(round(self.robot.control_rate / cfg.aux_rate)))
                            if cfg.aux_rate > 0.0 else 1)
@@ -377,7 +377,7 @@ class SimNode(Node):
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         self.sim.reset()
-        self._noise_pending = self.noise_on_session
+        self._noise_pending = self.sim.config.patient_noise_from_start
         self._answered_tick = -1
         self._reset_pending = True
         self._started = False
