@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -101,7 +102,28 @@ def test_exercises_validate() -> None:
 def test_subjects_and_patient_overrides() -> None:
     p = load_protocol('elbow-metrics', subjects=2)
     assert len(p.trials) == 2 * 5
-    assert len({t.patient_seed for t in p.trials}) == 2
+    # Ten noise seeds (subject x repetition), two people drawn around the profile.
+    assert len({t.patient_seed for t in p.trials}) == 10
+    assert sorted({t.population_subject for t in p.trials}) == [0, 1]
+    assert {t.population_seed for t in p.trials} == {100}
+    traits = [t.subject_traits() for t in p.trials]
+    assert traits[0] == traits[4] != traits[5]           # same subject over repetitions
+    assert 0.5 < traits[0]['strength'] < 1.5
+    sim = next(n for n in trial_graph(p.trials[5]) if n.role == 'sim').parameters
+    assert (sim['patient_subject'], sim['population_seed']) == (1, 100)
+    # A population of one is the profile itself: no draw, no traits.
+    one = load_protocol('elbow-metrics', subjects=1)
+    assert {t.population_subject for t in one.trials} == {-1}
+    assert one.trials[0].subject_traits() == {}
+    assert 'patient_subject' not in next(
+        n for n in trial_graph(one.trials[0]) if n.role == 'sim').parameters
+    # patient.overrides reach the simulator (as a YAML mapping, here in JSON form).
+    r = load_protocol('elbow-follow')
+    trial = r.trials[0]
+    cfg = dict(trial.config)
+    cfg['patient'] = {**cfg['patient'], 'overrides': {'strength': 0.5}}
+    sim = next(n for n in trial_graph(replace(trial, config=cfg)) if n.role == 'sim')
+    assert yaml.safe_load(sim.parameters['patient_overrides']) == {'strength': 0.5}
     q = load_protocol('elbow-follow', patient='moderate')
     assert [t.config['patient']['profile'] for t in q.trials] == ['moderate', 'relaxed']
 

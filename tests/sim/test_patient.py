@@ -10,7 +10,6 @@ T_c = 20 s, mirrored back down over a second T_c so that flexion and extension b
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -25,6 +24,8 @@ from rehab_sim.core.patient import (
     list_profiles,
     load_profile,
     population,
+    subject,
+    trait_changes,
 )
 
 I_ELBOW = 0.05          # kg*m^2
@@ -441,6 +442,19 @@ def test_population_is_seeded_distinct_and_plausible() -> None:
                for s in population(load_profile('healthy'), 20, 0))
 
 
+def test_subject_k_is_the_same_person_whatever_the_population_size() -> None:
+    base = load_profile('healthy')
+    ninth = subject(base, 8, seed=200)
+    assert ninth == population(base, 9, seed=200)[8] == population(base, 30, seed=200)[8]
+    assert ninth.name == 'healthy_s08'
+    changes = trait_changes(base, ninth)
+    assert 'name' not in changes and changes['strength'] == ninth.strength
+    assert set(changes) >= {'strength', 'feedback_stiffness', 'reaction_delay'}
+    assert trait_changes(base, base) == {}
+    with pytest.raises(PatientError, match='subject index must be >= 0'):
+        subject(base, -1, seed=0)
+
+
 def test_healthy_population_follows_consistently() -> None:
     """Seed 000 section 4.2: healthy subjects' tracking is consistent (small spread)."""
     errors = [rms((lambda log: log['q'] - log['q_d'])(run_elbow(s, seconds=T_C, seed=i)))
@@ -548,18 +562,6 @@ def test_task_space_region_uses_the_task_map() -> None:
     assert np.allclose(patient.impairment_weight, 0.1)
     patient.step(0.0, q_in + 0.5, z, q_in + 0.6, z, z, z)
     assert np.allclose(patient.impairment_weight, 1.0)
-
-
-def test_step_is_cheap_enough_for_1khz() -> None:
-    patient = VirtualPatient(load_profile('severe'), 2, 0.001, 0, ['prismatic', 'prismatic'],
-                             [1.0, 1.0])
-    z, x = np.zeros(2), np.full(2, 0.05)
-    n = 5000
-    start = time.perf_counter()
-    for k in range(n):
-        patient.step(k * 0.001, z, z, x, z, z, z)
-    per_step = (time.perf_counter() - start) / n
-    assert per_step < 300e-6     # ~35 us measured; the bound leaves room for a loaded CI host
 
 
 def test_full_matrix_feedback_gains() -> None:

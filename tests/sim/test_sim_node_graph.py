@@ -116,3 +116,20 @@ def test_aux_rate_decimates_joint_states_and_wrench(graph: Graph, ros: RosClient
     ticks = {m.tick for m in states}
     assert 28 <= len(set(ns)) <= len(ticks) // 10 + 2, (len(set(ns)), len(ticks))
     assert abs(len(wrench) - len(joints)) <= 1
+
+
+def test_patient_subject_draws_that_person_of_the_population(graph: Graph,
+                                                             ros: RosClient) -> None:
+    from rehab_sim.core.patient import load_profile, subject
+
+    sim = graph.start('sim_node', name='sim', params={
+        'robot': 'elbow', 'patient': 'healthy', 'patient_subject': 2, 'population_seed': 7,
+        'mode': 'lockstep'})
+    ros.wait_for_publisher(contract.ROBOT_STATE)
+    person = subject(load_profile('healthy'), 2, 7)
+    assert sim.stop() == 0
+    assert (f"virtual subject 2 of 'healthy' (population seed 7): strength "
+            f'{person.strength:.3g} x healthy, feedback_stiffness '
+            f'{person.feedback_stiffness:.3g} N*m/rad, reaction_delay '
+            f'{person.reaction_delay:.3g} s'
+            in sim.log()), sim.log()

@@ -211,6 +211,8 @@ class Runner:
             'index': trial.index, 'label': trial.label, 'condition': trial.condition,
             'vars': dict(trial.variables), 'subject': trial.subject,
             'patient_seed': trial.patient_seed, 'repetition': trial.repetition,
+            'patient_subject': trial.population_subject,
+            'subject_traits': trial.subject_traits(),
             'bag': str(Path('bag') / trial.label), 'status': 'running', 'metrics': {},
         }
         specs = self.graph(trial)
@@ -492,6 +494,8 @@ def write_config(path: Path, protocol: Protocol, args: argparse.Namespace, domai
         'trials': [{'index': t.index, 'label': t.label, 'condition': t.condition,
                     'vars': dict(t.variables), 'subject': t.subject,
                     'patient_seed': t.patient_seed, 'repetition': t.repetition,
+                    'patient_subject': t.population_subject,
+                    'population_seed': t.population_seed,
                     'overrides': dict(c.overrides)}
                    for t in protocol.trials
                    for c in protocol.conditions if c.name == t.condition],

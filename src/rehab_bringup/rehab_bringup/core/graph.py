@@ -118,6 +118,13 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                            'patient': cfg['patient']['profile'],
                            'patient_seed': int(trial.patient_seed),
                            'mode': 'lockstep' if lockstep else 'realtime'}
+    if cfg['patient'].get('overrides'):
+        # JSON is YAML: the sim parses the mapping with its YAML loader.
+        sim['patient_overrides'] = json.dumps(dict(cfg['patient']['overrides']),
+                                              sort_keys=True)
+    if trial.population_subject >= 0:
+        sim['patient_subject'] = int(trial.population_subject)
+        sim['population_seed'] = int(trial.population_seed)
     if lockstep:
         # Lock-step must stay deterministic on a loaded machine: wait long (wall time) for
         # each answer rather than stepping on with a held command or target.
@@ -150,6 +157,8 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                 'condition': trial.condition, 'vars': dict(trial.variables),
                 'repetition': int(trial.repetition), 'patient': cfg['patient']['profile'],
                 'patient_seed': int(trial.patient_seed),
+                'patient_subject': int(trial.population_subject),
+                'population_seed': int(trial.population_seed),
                 'controller': cfg['controller']['name']}, sort_keys=True)}
         flatten_params('', cfg.get('recorder') or {}, rec)
         nodes.append(_spec('recorder', rec))

@@ -308,6 +308,10 @@ class TrialPlan:
     patient_seed: int
     repetition: int
     config: Mapping[str, Any]
+    #: Which virtual subject of the population the sim draws (-1: a population of one is
+    #: the profile itself, exactly as written) and the population's seed.
+    population_subject: int = -1
+    population_seed: int = 0
 
     @property
     def label(self) -> str:
@@ -316,6 +320,15 @@ class TrialPlan:
     @property
     def duration(self) -> float:
         return float(self.config['trials']['duration'])
+
+    def subject_traits(self) -> dict[str, Any]:
+        """How this trial's virtual subject differs from the profile (empty: the profile)."""
+        if self.population_subject < 0:
+            return {}
+        from rehab_sim.core.patient import load_profile, subject, trait_changes  # noqa: PLC0415
+        pat = self.config['patient']
+        base = load_profile(str(pat['profile']), pat.get('overrides') or None)
+        return trait_changes(base, subject(base, self.population_subject, self.population_seed))
 
 
 def _slug(text: str) -> str:
@@ -575,10 +588,15 @@ def _expand(src: Source, data: Mapping[str, Any], conditions: Sequence[Condition
                 cfg = _normalise(src, cfg, robots)
             except ConfigError as exc:
                 raise src.error(ckey, f'{exc.key}: {exc.reason}') from exc
-        for s in range(int(get_path(cfg, 'patient.subjects', pat['subjects']))):
-            seed = int(cfg['patient']['seed']) + s
+        n_subjects = int(get_path(cfg, 'patient.subjects', pat['subjects']))
+        base_seed = int(cfg['patient']['seed'])
+        for s in range(n_subjects):
             subject = f'{cfg["patient"]["profile"]}-s{s:02d}'
             for r in range(reps):
+                # One noise seed per subject and repetition (base + s + n r), shared across
+                # conditions: a paired design, the same person with the same noise.
+                seed = base_seed + s + n_subjects * r
                 trials.append(TrialPlan(len(trials), cond.name, dict(cond.variables), subject,
-                                        s, seed, r, cfg))
+                                        s, seed, r, cfg, s if n_subjects > 1 else -1,
+                                        base_seed))
     return trials

@@ -76,6 +76,8 @@ __all__ = [
     'load_profile',
     'population',
     'profiles_dir',
+    'subject',
+    'trait_changes',
 ]
 
 JOINT_KINDS = ('revolute', 'prismatic')
@@ -426,6 +428,29 @@ def population(profile: PatientProfile, n: int, seed: int) -> list[PatientProfil
         if profile.reaction_delay > 0.0:   # no human reacts faster than ~80 ms
             changes['reaction_delay'] = max(0.08, changes['reaction_delay'])
         out.append(replace(profile, **changes))
+    return out
+
+
+def subject(profile: PatientProfile, index: int, seed: int) -> PatientProfile:
+    """Virtual subject ``index`` of the population drawn around ``profile`` with ``seed``.
+
+    The same person as ``population(profile, n, seed)[index]`` for any ``n > index``: the
+    draw is sequential, so a subject does not depend on how many others were drawn.
+    """
+    if index < 0:
+        raise PatientError(f'subject index must be >= 0, got {index}', 'index')
+    return population(profile, index + 1, seed)[index]
+
+
+def trait_changes(base: PatientProfile, person: PatientProfile) -> dict[str, Any]:
+    """The traits in which ``person`` differs from ``base`` (field -> value), name excluded."""
+    out: dict[str, Any] = {}
+    for f in fields(PatientProfile):
+        if f.name == 'name':
+            continue
+        a, b = getattr(base, f.name), getattr(person, f.name)
+        if a != b:
+            out[f.name] = list(b) if isinstance(b, tuple) else b
     return out
 
 

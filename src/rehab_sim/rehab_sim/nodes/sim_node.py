@@ -72,7 +72,13 @@ from rehab_interfaces.msg import (
 )
 from rehab_interfaces.srv import SetPatient
 from rehab_sim import contract, convert
-from rehab_sim.core.patient import PatientError, list_profiles, load_profile
+from rehab_sim.core.patient import (
+    PatientError,
+    list_profiles,
+    load_profile,
+    subject,
+    trait_changes,
+)
 from rehab_sim.core.robots import UnknownRobotError, get_robot, robot_names
 from rehab_sim.core.sim import SimConfig, SimConfigError, SimState, Simulator
 from rehab_sim.errors import DisturbanceError, MessageError
@@ -80,6 +86,10 @@ from rehab_sim.ros_util import StartupError, declare_config
 
 MODES = ('lockstep', 'realtime')
 NO_PATIENT = 'none'
+# Traits a virtual subject's start-up log line shows (the ones that shape a session most).
+_LOGGED_TRAITS = (('strength', 'x healthy'), ('feedback_stiffness', 'N*m/rad'),
+                  ('reaction_delay', 's'), ('feedforward_fraction', ''),
+                  ('tone_stiffness', 'N*m/rad'), ('noise_variance', '(N*m)^2'))
 
 
 @dataclass(frozen=True)
@@ -91,7 +101,18 @@ class SimNodeConfig:
     patient: str = field(default='healthy', metadata={
         'description': 'virtual patient profile (or a YAML path); "none" for no person'})
     patient_seed: int = field(default=0, metadata={
-        'description': 'population seed of the virtual patient', 'range': (0, 2 ** 31 - 1)})
+        'description': "seed of the virtual patient's motor noise and tremor phases (one per "
+                       'trial: repetitions of one subject differ only by it)',
+        'range': (0, 2 ** 31 - 1)})
+    patient_subject: int = field(default=-1, metadata={
+        'description': '-1: the person exactly as the profile describes; k >= 0: virtual '
+                       'subject k drawn around the profile (between-subject spread of '
+                       'strength, stiffness, reaction delay, ...) with population_seed',
+        'range': (-1, 100000)})
+    population_seed: int = field(default=0, metadata={
+        'description': 'seed of the population patient_subject is drawn from (the same seed '
+                       'and k give the same person in every session)',
+        'range': (0, 2 ** 31 - 1)})
     patient_overrides: str = field(default='', metadata={
         'description': 'YAML mapping of profile fields to override'})
     control_rate: float = field(default=0.0, metadata={
@@ -215,7 +236,8 @@ class SimNode(Node):
             if cfg.disturbance_clock == 'session':
                 self.sim.disturbances.wait_for_origin()
             self.sim.set_patient(self._make_patient(cfg.patient, cfg.patient_seed,
-                                                    cfg.patient_overrides))
+                                                    cfg.patient_overrides,
+                                                    cfg.patient_subject, cfg.population_seed))
         except (SimConfigError, DisturbanceError, PatientError) as exc:
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.lockstep = cfg.mode == 'lockstep'
@@ -289,7 +311,8 @@ class SimNode(Node):
         self._on_command(self._local(self._msgs.state))
 
     # ---------------------------------------------------------------------------- patient
-    def _make_patient(self, name: str, seed: int, overrides: str) -> Any:
+    def _make_patient(self, name: str, seed: int, overrides: str, subject_index: int = -1,
+                      population_seed: int = 0) -> Any:
         if name == NO_PATIENT or not name:
             return None
         extra: dict[str, Any] = {}
@@ -308,6 +331,15 @@ class SimNode(Node):
             if 'valid' not in text:
                 text += f' (valid patients: {", ".join(list_profiles())})'
             raise PatientError(f'{text}; or {NO_PATIENT!r} for no person') from None
+        if subject_index >= 0:
+            person = subject(profile, subject_index, population_seed)
+            changed = trait_changes(profile, person)
+            shown = ', '.join(f'{k} {changed[k]:.3g} {unit}'.rstrip()
+                              for k, unit in _LOGGED_TRAITS
+                              if isinstance(changed.get(k), float))
+            self.get_logger().info(f'virtual subject {subject_index} of {profile.name!r} '
+                                   f'(population seed {population_seed}): {shown}')
+            profile = person
         return self.sim.make_patient(profile, seed)
 
     # -------------------------------------------------------------------------- callbacks
