@@ -117,6 +117,14 @@ def test_subjects_and_patient_overrides() -> None:
     assert one.trials[0].subject_traits() == {}
     assert 'patient_subject' not in next(
         n for n in trial_graph(one.trials[0]) if n.role == 'sim').parameters
+    # The session report lists each drawn person once, with the traits the sim used.
+    from rehab_bringup.session import _subjects_table
+    table = _subjects_table([{'subject': t.subject, 'subject_traits': t.subject_traits()}
+                             for t in p.trials])
+    assert table.count('<tr><td>healthy-s0') == 2
+    assert f'<td>{traits[5]["strength"]:.3g}</td>' in table
+    assert _subjects_table([{'subject': t.subject, 'subject_traits': {}}
+                            for t in one.trials]) == ''
     # patient.overrides reach the simulator (as a YAML mapping, here in JSON form).
     r = load_protocol('elbow-follow')
     trial = r.trials[0]

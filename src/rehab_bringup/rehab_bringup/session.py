@@ -523,10 +523,38 @@ def write_report(session_dir: Path, results: Sequence[Mapping[str, Any]],
         f'<td>{"pass" if v.passed else "<b>FAIL</b>"}</td></tr>' for v in verdicts)
     table = (f'<h2>Expected outcome</h2><table><tr><th>assertion</th><th>expected</th>'
              f'<th>value</th><th>verdict</th></tr>{rows}</table>')
+    table += _subjects_table(results)
     marker = '</h1>'
     page = page.replace(marker, marker + table, 1) if marker in page else page + table
     (session_dir / 'report.html').write_text(page, encoding='utf-8')
     return 'rehab_metrics.core.report'
+
+
+#: Traits of a drawn virtual subject the report lists (field, unit).
+SUBJECT_TRAITS = (('strength', 'x healthy'), ('feedback_stiffness', 'N*m/rad'),
+                  ('reaction_delay', 's'), ('feedforward_fraction', '-'),
+                  ('tone_stiffness', 'N*m/rad'), ('tremor_amplitude', 'N*m'))
+
+
+def _subjects_table(results: Sequence[Mapping[str, Any]]) -> str:
+    """One row per drawn virtual subject with its main traits ('' for a population of one)."""
+    import html
+
+    people: dict[str, Mapping[str, Any]] = {}
+    for r in results:
+        traits = r.get('subject_traits') or {}
+        if traits:
+            people.setdefault(str(r.get('subject', '')), traits)
+    if not people:
+        return ''
+    head = ''.join(f'<th>{k} ({u})</th>' for k, u in SUBJECT_TRAITS)
+    rows = ''.join(
+        f'<tr><td>{html.escape(name)}</td>' + ''.join(
+            f'<td>{t[k]:.3g}</td>' if isinstance(t.get(k), (int, float)) else '<td>-</td>'
+            for k, _ in SUBJECT_TRAITS) + '</tr>'
+        for name, t in people.items())
+    return (f'<h2>Virtual subjects</h2><p>Drawn around the profile (population seed); '
+            f'a dash: as the profile.</p><table><tr><th>subject</th>{head}</tr>{rows}</table>')
 
 
 def _fallback_report(session_dir: Path) -> None:
