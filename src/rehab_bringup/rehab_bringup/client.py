@@ -171,11 +171,21 @@ class GraphClient:
         return {name: types for name, types in pairs}
 
     def find_service(self, node_name: str, suffix: str) -> str | None:
-        """The service of ``node_name`` whose last name component(s) equal ``suffix``."""
+        """The service of ``node_name`` whose last name component(s) equal ``suffix``.
+
+        Looked up by node first; then by its private name ``<ns>/<node>/<suffix>`` among all
+        the graph's services, since the by-node query answers for the first node of that
+        name it knows, which can be a stale entry of a graph that has just gone.
+        """
         for name in self.services_of(node_name):
             if name == suffix or name.endswith('/' + suffix):
                 return name
-        return None
+        private = self.resolve(f'{node_name}/{suffix}')
+        try:
+            names = {n for n, _types in self.node.get_service_names_and_types()}
+        except Exception:  # noqa: BLE001 - graph not ready
+            return None
+        return private if private in names else None
 
     def wait_service(self, node_name: str, suffix: str, timeout: float,
                      check: Callable[[], None] | None = None) -> str:

@@ -160,6 +160,12 @@ class Runner:
 
         self.client = GraphClient(self.domain_id, self.namespace, watch_state=not self.lockstep)
 
+    def _reopen_client(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        self.open()
+
     def close(self) -> None:
         if self.group is not None:
             self.group.stop()
@@ -220,6 +226,10 @@ class Runner:
         result['pre_start_resets'] = self.pre_start_resets
         try:
             for attempt in range(MAX_STARTS):
+                # A fresh participant per graph: the runner's view of the domain then holds
+                # no entries of earlier trials' nodes (seen: 180 s without discovering a
+                # READY supervisor's start_session, three graphs in a row, one worker).
+                self._reopen_client()
                 self.group = ProcessGroup(
                     self.domain_id, self.dir / 'logs' / (trial.label + (
                         f'-attempt{attempt + 1}' if attempt else '')),
