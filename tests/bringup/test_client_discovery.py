@@ -40,7 +40,7 @@ def two_supervisors(domain: int) -> Iterator[GraphClient]:
         yield client
     finally:
         client.close()
-        for node, ctx in zip(nodes, contexts):
+        for node, ctx in zip(nodes, contexts, strict=True):
             node.destroy_node()
             rclpy.try_shutdown(context=ctx)
 
