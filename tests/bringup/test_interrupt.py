@@ -76,3 +76,35 @@ def test_ctrl_c_mid_trial_leaves_no_process_and_a_readable_bag(tmp_path: Path,
     assert counts.get('/robot_state', 0) > 100, counts
     assert counts.get('/supervisor/state', 0) >= 1, counts
     assert 'interrupted' in err
+
+
+@pytest.mark.graph
+def test_a_killed_runner_takes_its_nodes_with_it(tmp_path: Path, domain: int) -> None:
+    """SIGKILL (e.g. a CI timeout) gives the runner no chance to clean up: the nodes must
+    still stop, or a lock-step graph steps on forever and loads the machine."""
+    proc = subprocess.Popen([EXE, 'elbow-follow', '--out', str(tmp_path), '--domain-id',
+                             str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    folder = None
+    try:
+        deadline = time.monotonic() + 180.0
+        while time.monotonic() < deadline and folder is None:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            if '-> ' in line:
+                folder = Path(line.rsplit('-> ', 1)[1].strip())
+        assert folder is not None
+        while not session_processes(str(folder)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert session_processes(str(folder)), 'no node processes found while running'
+        proc.kill()
+        proc.wait(timeout=10.0)
+        deadline = time.monotonic() + 30.0
+        while session_processes(str(folder)) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert session_processes(str(folder)) == []
+    finally:
+        if folder is not None:
+            for pid in session_processes(str(folder)):
+                os.kill(pid, signal.SIGKILL)

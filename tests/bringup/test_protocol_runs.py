@@ -57,6 +57,9 @@ def _check(run, protocol: str) -> None:  # noqa: ANN001
 
 
 @pytest.mark.graph
+# The session's own bound, not the suite's 300 s: a trial whose graph is restarted after a
+# discovery failure (180 s wait) must still fit (CI saw arm-reaching short need one).
+@pytest.mark.timeout(SHORT_TIMEOUT + 60.0)
 @pytest.mark.parametrize('protocol', _short_params(list_protocols()))
 def test_short_protocol_runs_and_holds(protocol: str, tmp_path: Path, domain: int) -> None:
     run = run_session([protocol, '--short', '--quiet'], tmp_path, domain, SHORT_TIMEOUT)

@@ -108,6 +108,18 @@ def node_env(domain_id: int, session: str, extra: Mapping[str, str] | None = Non
     return env
 
 
+def _die_with_parent() -> None:
+    """In the child before exec: SIGTERM when the runner dies, even by SIGKILL (Linux).
+
+    A killed runner cannot stop its nodes itself; a lock-step graph left alone would step
+    on forever. SIGTERM lets each node shut down cleanly (bag closed, robot left safe).
+    """
+    if sys.platform.startswith('linux'):
+        import ctypes
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+
+
 @dataclass
 class NodeProcess:
     """One running node."""
@@ -171,7 +183,8 @@ class ProcessGroup:
                                      stdin=subprocess.DEVNULL,
                                      env=node_env(self.domain_id, self.session, extra_env),
                                      cwd=str(self.log_dir),  # stray files (MUJOCO_LOG.TXT)
-                                     start_new_session=True)
+                                     start_new_session=True,
+                                     preexec_fn=_die_with_parent)
         proc = NodeProcess(spec, popen, log_path, cmd)
         self.processes.append(proc)
         return proc
