@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 PYTEST_ARGS ?=
 
-.PHONY: setup test lint demo bench bench-quick colcon clean
+.PHONY: setup test test-all lint demo bench bench-quick colcon clean
 
 setup:
 	@bash tools/setup_env.sh
@@ -15,6 +15,11 @@ lint: setup
 test: setup
 	@$(PY) tools/lint.py
 	@$(PY) tools/run_tests.py $(PYTEST_ARGS)
+
+# Everything, the slow protocol runs and the real-time tests included (hours, not for CI).
+test-all: setup
+	@$(PY) tools/lint.py
+	@$(PY) tools/run_tests.py --all $(PYTEST_ARGS)
 
 demo: setup
 	@$(VENV)/bin/rehab-session elbow-follow

@@ -20,7 +20,7 @@ latched ``supervisor/state`` ESTOP reached it, and publishes the state at the en
 tick, so t1 - t0 = request/publish -> supervisor decides -> supervisor/state to the sim ->
 (up to one 1 ms tick) sim steps in safe torque -> robot_state back here. It is an upper
 bound of "effort at the sim is the safe torque" by one robot_state delivery (~0.3-0.5 ms).
-With the arm at rest the safe damping torque ``-b q'`` is 0, i.e. zero effort. Also
+The arm here has no gravity load: at rest the holding stop's effort (StopHold) is 0. Also
 recorded: the arrival of supervisor/state ESTOP here (decision latency).
 
 Between trials: ``reset`` on the supervisor until it is out of ESTOP and the sim's states

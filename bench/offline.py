@@ -6,25 +6,33 @@
    ``controller/status`` at ``--rate`` Hz (a sinusoid tracked with a small error, stamps
    on the tick clock) and ``supervisor/state`` RUNNING at 10 Hz, for ``--minutes`` of
    session time (60 in the full run, 2 with ``--quick``).
-2. Times ``rehab_metrics.cli.analyze.analyze_bag`` (what ``rehab-analyze`` runs:
-   ``BagReader`` raw records of every topic, the analysis topics deserialized, fed to
-   ``SessionAnalyzer``, summary) -> messages/s over all messages of the bag.
+2. Times ``rehab_metrics.cli.analyze.analyze_bag`` (what ``rehab-analyze`` runs: the bulk
+   path, ``BagReader.raw_blocks`` + layouts decoded as numpy arrays + ``SessionAnalyzer``,
+   summary) -> messages/s over all messages of the bag.
 3. Times the limit: ``rosbags.highlevel.AnyReader`` over the same bag, every message
    deserialized with the type's rosbags CDR decoder, nothing else -> messages/s.
+4. Once: the per-message path (``analyze_bag(bulk=False)``: every analysed message
+   deserialized and fed on its own, what rehab-analyze did before), for scale, and whether
+   its summary equals the bulk path's (JSON text compared: bit-identical numbers).
 
-Reported: both rates and their ratio (target >= 50 %), plus the bag's size and the time
-the writer took (BagWriter messages/s, for scale). Each timing is the best of ``--repeats``
-(the machine is shared; the best is the least disturbed).
+Steps 2 and 3 alternate ``--repeats`` times after one untimed warm-up of each (imports,
+type store); each rate is the median of its repeats, the ratio is bulk / bare of the
+medians (target >= 50 %). The same ratio of CPU times (``time.process_time``) is reported
+beside it: on a shared machine it leaves out the time a read waited for a core. Also
+reported: the bag's size and the time the writer took.
 
-Usage: .venv/bin/python bench/offline.py [--minutes 60] [--rate 100] [--quick] [--json PATH]
+Usage: .venv/bin/python bench/offline.py [--minutes 60] [--rate 100] [--repeats 3]
+       [--quick] [--no-check] [--json PATH]
 """
 
 from __future__ import annotations
 
 import argparse
 import io
+import json
 import math
 import shutil
+import statistics
 import sys
 import tempfile
 import time
@@ -117,13 +125,19 @@ def write_bag(path: Path, minutes: float, rate: float) -> dict[str, Any]:
             'session_minutes': minutes, 'rate_hz': rate}
 
 
-def time_analyze(path: Path) -> tuple[float, int, dict[str, Any]]:
+def time_analyze(path: Path, bulk: bool = True) -> tuple[float, int, dict[str, Any]]:
     from rehab_metrics.cli.analyze import analyze_bag
 
-    t0 = time.perf_counter()
-    summary = analyze_bag(path, progress=False, notices=io.StringIO())
+    t0, c0 = time.perf_counter(), time.process_time()
+    summary = analyze_bag(path, progress=False, notices=io.StringIO(), bulk=bulk)
     wall = time.perf_counter() - t0
+    CPU['last'] = time.process_time() - c0
     return wall, int(summary['source']['messages_read']), summary
+
+
+#: CPU time (s) of the last timed read: on a shared machine the wall time also holds the
+#: time the process waited for a core; the CPU time does not.
+CPU: dict[str, float] = {'last': math.nan}
 
 
 def time_bare(path: Path) -> tuple[float, int]:
@@ -133,7 +147,7 @@ def time_bare(path: Path) -> tuple[float, int]:
     # rclpy's serialize_message leaves trailing bytes after the CDR message, which
     # AnyReader.deserialize refuses; the bare read calls the type's CDR decoder directly
     # (what AnyReader.deserialize does, minus that size check).
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     n = 0
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         store = reader.typestore
@@ -145,6 +159,7 @@ def time_bare(path: Path) -> tuple[float, int]:
             func = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
             func(raw[4:], 0, msgdef.cls, store)
             n += 1
+    CPU['last'] = time.process_time() - c0
     return time.perf_counter() - t0, n
 
 
@@ -152,12 +167,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     ap.add_argument('--minutes', type=float, default=60.0, help='session length')
     ap.add_argument('--rate', type=float, default=100.0, help='control rate of the session')
-    ap.add_argument('--repeats', type=int, default=2)
-    ap.add_argument('--quick', action='store_true', help='2-minute session, one repeat')
+    ap.add_argument('--repeats', type=int, default=3, help='timed runs of each read')
+    ap.add_argument('--quick', action='store_true', help='2-minute session')
+    ap.add_argument('--no-check', action='store_true',
+                    help='skip the per-message run and the identity check')
     ap.add_argument('--json', type=Path, default=None)
     args = ap.parse_args()
     if args.quick:
-        args.minutes, args.repeats = min(args.minutes, 2.0), 1
+        args.minutes = min(args.minutes, 2.0)
     out = Output('offline', args.quick)
     work = Path(tempfile.mkdtemp(prefix='rehab-bench-offline-'))
     try:
@@ -165,22 +182,52 @@ def main() -> int:
         info = write_bag(bag, args.minutes, args.rate)
         print(f"bag: {info['messages']} messages, {info['bytes'] / 1e6:.1f} MB, written in "
               f"{info['write_s']} s", flush=True)
-        ana = min((time_analyze(bag) for _ in range(args.repeats)), key=lambda r: r[0])
-        bare = min((time_bare(bag) for _ in range(args.repeats)), key=lambda r: r[0])
-        ana_rate = info['messages'] / ana[0]
-        bare_rate = bare[1] / bare[0]
-        print(f'rehab-analyze: {ana[0]:.2f} s, {ana_rate:.0f} msg/s '
-              f'(read {ana[1]}); bare rosbags read+deserialize: {bare[0]:.2f} s, '
-              f'{bare_rate:.0f} msg/s (read {bare[1]}); ratio {ana_rate / bare_rate:.1%}',
-              flush=True)
+        n = info['messages']
+        time_analyze(bag)   # warm-up: imports, type store, caches
+        time_bare(bag)
+        ana_s: list[float] = []
+        bare_s: list[float] = []
+        ana_cpu: list[float] = []
+        bare_cpu: list[float] = []
+        summary: dict[str, Any] = {}
+        read = bare_n = 0
+        for _ in range(max(1, args.repeats)):
+            wall, read, summary = time_analyze(bag)
+            ana_s.append(wall)
+            ana_cpu.append(CPU['last'])
+            wall, bare_n = time_bare(bag)
+            bare_s.append(wall)
+            bare_cpu.append(CPU['last'])
+        ana_rate = n / statistics.median(ana_s)
+        bare_rate = bare_n / statistics.median(bare_s)
+        cpu_ratio = statistics.median(bare_cpu) / statistics.median(ana_cpu)
+        print(f'rehab-analyze (bulk): {[round(x, 2) for x in ana_s]} s, median '
+              f'{ana_rate:.0f} msg/s (read {read}); bare rosbags read+deserialize: '
+              f'{[round(x, 2) for x in bare_s]} s, median {bare_rate:.0f} msg/s (read '
+              f'{bare_n}); ratio {ana_rate / bare_rate:.1%}; CPU time: analyze '
+              f'{[round(x, 2) for x in ana_cpu]} s, bare {[round(x, 2) for x in bare_cpu]} s, '
+              f'ratio {cpu_ratio:.1%}', flush=True)
         out.add('offline rehab-analyze msg/s', ana_rate, 'msg/s', limit=bare_rate)
         out.add('offline rehab-analyze / bare read', ana_rate / bare_rate, 'fraction',
                 target='>= 0.5')
+        out.add('offline rehab-analyze / bare read, CPU time', cpu_ratio, 'fraction')
+        details: dict[str, Any] = {}
+        if not args.no_check:
+            wall, _, single = time_analyze(bag, bulk=False)
+            single_cpu = CPU['last']
+            same = json.dumps(single, sort_keys=True) == json.dumps(summary, sort_keys=True)
+            print(f'per-message path: {wall:.2f} s ({single_cpu:.2f} s CPU), {n / wall:.0f} '
+                  f'msg/s; summaries {"identical" if same else "DIFFER"}', flush=True)
+            out.add('offline per-message path msg/s', n / wall, 'msg/s', limit=bare_rate)
+            out.add('offline bulk summary == per-message summary', 1.0 if same else 0.0,
+                    'bool', target='== 1')
+            details.update(per_message_s=wall, per_message_cpu_s=single_cpu, identical=same)
         out.add('offline BagWriter msg/s (incl. serialize)', info['messages'] / info['write_s'],
                 'msg/s')
-        out.details.update(bag=info, analyze_s=ana[0], analyze_messages_read=ana[1],
-                           bare_s=bare[0], bare_messages=bare[1],
-                           summary_keys=sorted(ana[2].keys()))
+        out.details.update(bag=info, analyze_s=ana_s, analyze_messages_read=read,
+                           bare_s=bare_s, bare_messages=bare_n, analyze_cpu_s=ana_cpu,
+                           bare_cpu_s=bare_cpu,
+                           summary_keys=sorted(summary.keys()), **details)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     out.write(args.json)

@@ -57,9 +57,26 @@ SUITE: dict[str, tuple[str, list[str], list[str], list[str] | None]] = {
                                  '--publisher-depth', '1000'],
                  ['--quick', '--topics', '3', '--publisher-depth', '1000'],
                  ['--topics', '3', '6', '--duration', '300', '--publisher-depth', '1000']),
+    # The whole station (docs/realtime.md): CPU per node process and the loop beside the raw
+    # echo, every robot in the station shape, the elbow also in the one-process-per-node
+    # shape, the two-robot machine; then lock-step throughput per robot.
+    'station': ('station.py', ['--robots', 'elbow,rehabroby,finger,planar_arm,lowerlimb',
+                               '--pair', 'elbow,rehabroby', '--duration', '15'],
+                ['--quick', '--robots', 'elbow'], None),
+    'station_nodes': ('station.py', ['--robots', 'elbow', '--shapes', 'nodes',
+                                     '--duration', '15'],
+                      ['--quick', '--robots', 'elbow', '--shapes', 'nodes', '--no-echo'],
+                      None),
+    'station_lockstep': ('station.py', ['--lockstep', '--robots',
+                                        'elbow,rehabroby,finger,planar_arm,lowerlimb',
+                                        '--duration', '10'],
+                         ['--quick', '--lockstep', '--robots', 'elbow'], None),
     'crash_loss': ('crash_loss.py', ['--trials', '10'], ['--quick'], None),
+    # CANopen driver stack: SYNC rate and jitter with 1 and 6 emulated drives beside a bare
+    # python-can loop on the same bus (docs/hardware.md).
+    'canopen': ('canopen.py', ['--cycles', '3000'], ['--quick'], None),
     'estop': ('estop.py', ['--trials', '500'], ['--quick'], None),
-    'offline': ('offline.py', ['--minutes', '60', '--repeats', '1'], ['--quick'],
+    'offline': ('offline.py', ['--minutes', '60', '--repeats', '3'], ['--quick'],
                 ['--minutes', '60']),
 }
 TIMEOUT_S = {'full': 1500.0, 'quick': 400.0, 'soak': 2400.0}

@@ -11,8 +11,11 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-CORES = sorted(str(p.relative_to(ROOT)) for p in (ROOT / 'src').glob('*/*/core')
+CORES = sorted(str(p.relative_to(ROOT)) for p in [*(ROOT / 'src').glob('*/*/core'),
+                                                 *(ROOT / 'src').glob('*/*/*/core')]
                if any(p.glob('*.py')))
+# rehab_records is typed throughout, not only its core (issue 19).
+CORES += [f'src/rehab_records/rehab_records/{p}' for p in ('errors.py', 'runner.py', 'cli')]
 
 
 def run(label: str, cmd: list[str]) -> bool:

@@ -2,7 +2,7 @@
 # Create (or bring up to date) the project's environment without a system ROS:
 #   .venv/            pinned ROS 2 Jazzy wheels, MuJoCo, numpy, mcap, rosbags, tools
 #   build/interfaces  CMake build of rehab_interfaces, installed into .venv
-#   the four ament_python packages installed editable (console scripts on PATH)
+#   the ament_python packages installed editable (console scripts on PATH)
 # Idempotent: each step is keyed by a hash of its inputs and skipped when nothing changed.
 # Any failure exits non-zero with the step named, and the step's stamp is not written, so a
 # half-built environment never looks done.
@@ -12,7 +12,9 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${REHAB_VENV:-$ROOT/.venv}"
 LOCK="$ROOT/tools/requirements.lock"
 STAMPS="$VENV/.rehab-stamps"
-PY_PACKAGES=(rehab_sim rehab_control rehab_metrics rehab_bringup)
+PY_PACKAGES=(rehab_sim rehab_control rehab_metrics rehab_bringup rehab_ui)
+PY_PACKAGES+=(rehab_records)   # records store, progress, FHIR/CSV export (docs/records.md)
+PY_PACKAGES+=(rehab_study)     # virtual clinical studies on Dask (docs/study.md)
 
 say() { printf '[setup] %s\n' "$*"; }
 die() { printf '[setup] ERROR: %s\n' "$*" >&2; exit 1; }
@@ -31,6 +33,25 @@ EOF
 for tool in cmake make cc c++; do
   command -v "$tool" >/dev/null || die "'$tool' not found; it is needed to build rehab_interfaces (Debian: apt-get install cmake build-essential)."
 done
+
+# --- 0b. PostgreSQL server binaries (rehab_records) ---------------------------------------
+# tests/records starts a throw-away cluster of its own with initdb; only the binaries are
+# needed. Installed with apt-get only when missing; a cluster Debian starts is stopped again.
+pg_initdb() { ls /usr/lib/postgresql/*/bin/initdb 2>/dev/null | sort -V | tail -n 1; }
+if [ -z "$(pg_initdb)" ]; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    say "installing PostgreSQL server binaries (Debian package postgresql) for tests/records"
+    export DEBIAN_FRONTEND=noninteractive
+    { apt-get update -q && apt-get install -y -q --no-install-recommends postgresql; } \
+      > /tmp/rehab-setup-postgresql.log 2>&1 \
+      || die "apt-get could not install postgresql; see /tmp/rehab-setup-postgresql.log"
+    for c in /etc/postgresql/*/main; do
+      [ -d "$c" ] && pg_ctlcluster "$(basename "$(dirname "$c")")" main stop 2>/dev/null || true
+    done
+  else
+    say "WARNING: no PostgreSQL server binaries; tests/records needs them (Debian: apt-get install postgresql)"
+  fi
+fi
 
 # --- 1. virtual environment with pinned wheels --------------------------------------------
 if [ ! -x "$VENV/bin/python" ]; then
@@ -85,6 +106,29 @@ if ! stamp_ok python-packages "$py_hash"; then
   "$VENV/bin/python" -m pip install --disable-pip-version-check -q --no-deps --no-build-isolation "${args[@]}" \
     || die "pip could not install the project's packages"
   stamp_set python-packages "$py_hash"
+fi
+
+# --- 4b. Chromium and ChromeDriver for the browser tests of rehab_ui (tests/ui) ----------
+# Debian's packages, never a browser a test tool downloads. Skipped when /usr/bin/chromium
+# exists; REHAB_SKIP_BROWSER=1 skips it on machines without root (the browser tests then
+# skip, saying so; without that variable a missing browser fails them).
+if [ -x /usr/bin/chromium ] && [ -x /usr/bin/chromedriver ]; then
+  :
+elif [ "${REHAB_SKIP_BROWSER:-0}" = "1" ]; then
+  say "REHAB_SKIP_BROWSER=1: not installing chromium (the browser tests will skip)"
+else
+  command -v apt-get >/dev/null || die "/usr/bin/chromium is missing and apt-get is not available; install Debian's chromium and chromium-driver, or set REHAB_SKIP_BROWSER=1"
+  SUDO=""
+  if [ "$(id -u)" != "0" ]; then
+    command -v sudo >/dev/null || die "installing chromium needs root (or set REHAB_SKIP_BROWSER=1)"
+    SUDO="sudo -n"
+  fi
+  say "installing chromium and chromium-driver (Debian packages) for the browser tests"
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get update -q >/dev/null \
+    || die "apt-get update failed (set REHAB_SKIP_BROWSER=1 to skip the browser)"
+  $SUDO env DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends chromium chromium-driver >/dev/null \
+    || die "apt-get could not install chromium chromium-driver (set REHAB_SKIP_BROWSER=1 to skip the browser)"
+  [ -x /usr/bin/chromium ] || die "chromium installed but /usr/bin/chromium is missing"
 fi
 
 # --- 5. smoke check: the custom messages import and ROS initialises ------------------------

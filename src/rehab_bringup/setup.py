@@ -30,6 +30,7 @@ setup(
     entry_points={
         'console_scripts': [
             'rehab-session = rehab_bringup.session:main',
+            'rehab-station = rehab_bringup.station:main',
         ],
     },
 )

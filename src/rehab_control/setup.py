@@ -29,6 +29,7 @@ setup(
             'trajectory_node = rehab_control.nodes.trajectory_node:main',
             'supervisor_node = rehab_control.nodes.supervisor_node:main',
             'fastpath_node = rehab_control.nodes.fastpath_node:main',
+            'station_node = rehab_control.nodes.station_node:main',
             'rehab-gains = rehab_control.cli.gains:main',
         ],
     },

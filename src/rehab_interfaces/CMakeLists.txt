@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/SessionState.msg"
   "msg/ControllerStatus.msg"
   "msg/Metrics.msg"
+  "msg/ObserverProgress.msg"
   "srv/SetMode.srv"
   "srv/StartSession.srv"
   "srv/SetPatient.srv"

@@ -10,7 +10,8 @@ setup(
     packages=find_packages(exclude=['test']),
     # Models, configs and songs ship inside the Python package so that editable installs,
     # wheels and colcon install trees all find them next to the code.
-    package_data={package_name: ['**/*.xml', '**/*.yaml', '**/*.json', '**/*.csv']},
+    package_data={package_name: ['**/*.xml', '**/*.yaml', '**/*.json', '**/*.csv',
+                                 '**/*.eds']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
@@ -27,6 +28,8 @@ setup(
     entry_points={
         'console_scripts': [
             'sim_node = rehab_sim.nodes.sim_node:main',
+            'canopen_driver_node = rehab_sim.canopen.driver_node:main',
+            'emulated_drives = rehab_sim.canopen.emulator:main',
         ],
     },
 )

@@ -37,8 +37,12 @@ def test_dry_run_prints_the_plan() -> None:
     r = _run('elbow-metrics', '--short', '--subjects', '2', '--dry-run')
     assert r.returncode == 0, r.stderr
     assert 'trials    2 = 1 condition(s) x 2 subject(s)' in r.stdout
-    assert 'rehab_sim sim_node --ros-args' in r.stdout
+    assert ('rehab_control station_node --ros-args (nodes sim, trajectory, controller, '
+            'supervisor in one process)') in r.stdout
+    assert '      sim.patient_subject: 0' in r.stdout
     assert 'cv(motor_function_index.elbow) < 0.05' in r.stdout
+    r = _run('elbow-metrics', '--short', '--dry-run', '--shape', 'nodes')
+    assert r.returncode == 0 and 'rehab_sim sim_node --ros-args -r __node:=sim' in r.stdout
 
 
 def test_bad_protocol_exits_2_with_the_reason(tmp_path: Path) -> None:

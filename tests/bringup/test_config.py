@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import ast
 import re
+import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 
-from rehab_bringup.core.graph import NODE_ROLES, robot_graph, trial_graph
+from rehab_bringup.core.graph import NODE_ROLES, node_parameters, robot_graph, trial_graph
 from rehab_bringup.core.protocol import (
     Mode,
     config_dir,
@@ -40,9 +41,11 @@ def test_protocol_validates(name: str, short: bool) -> None:
     assert p.trials and p.expectations
     assert p.seed['document'] in ('000', '002', '003', '004')
     for t in p.trials:
-        nodes = trial_graph(t, bag_dir='/tmp/x', robot_config=p.robot)
+        nodes = trial_graph(t, bag_dir='/tmp/x', robot_config=p.robot, shape='nodes')
         assert [n.role for n in nodes] == list(NODE_ROLES)
         assert all(n.parameters['robot'] == p.data['robot'] for n in nodes)
+        station = node_parameters(trial_graph(t, bag_dir='/tmp/x', robot_config=p.robot))
+        assert station == {n.name: n.parameters for n in nodes}
 
 
 @pytest.mark.parametrize('name', sorted(SPEC_PROTOCOLS))
@@ -109,14 +112,13 @@ def test_subjects_and_patient_overrides() -> None:
     traits = [t.subject_traits() for t in p.trials]
     assert traits[0] == traits[4] != traits[5]           # same subject over repetitions
     assert 0.5 < traits[0]['strength'] < 1.5
-    sim = next(n for n in trial_graph(p.trials[5]) if n.role == 'sim').parameters
+    sim = node_parameters(trial_graph(p.trials[5]))['sim']
     assert (sim['patient_subject'], sim['population_seed']) == (1, 100)
     # A population of one is the profile itself: no draw, no traits.
     one = load_protocol('elbow-metrics', subjects=1)
     assert {t.population_subject for t in one.trials} == {-1}
     assert one.trials[0].subject_traits() == {}
-    assert 'patient_subject' not in next(
-        n for n in trial_graph(one.trials[0]) if n.role == 'sim').parameters
+    assert 'patient_subject' not in node_parameters(trial_graph(one.trials[0]))['sim']
     # The session report lists each drawn person once, with the traits the sim used.
     from rehab_bringup.session import _subjects_table
     table = _subjects_table([{'subject': t.subject, 'subject_traits': t.subject_traits()}
@@ -130,8 +132,8 @@ def test_subjects_and_patient_overrides() -> None:
     trial = r.trials[0]
     cfg = dict(trial.config)
     cfg['patient'] = {**cfg['patient'], 'overrides': {'strength': 0.5}}
-    sim = next(n for n in trial_graph(replace(trial, config=cfg)) if n.role == 'sim')
-    assert yaml.safe_load(sim.parameters['patient_overrides']) == {'strength': 0.5}
+    sim = node_parameters(trial_graph(replace(trial, config=cfg)))['sim']
+    assert yaml.safe_load(sim['patient_overrides']) == {'strength': 0.5}
     q = load_protocol('elbow-follow', patient='moderate')
     assert [t.config['patient']['profile'] for t in q.trials] == ['moderate', 'relaxed']
 
@@ -213,30 +215,77 @@ def test_invalid_yaml_gives_the_line(tmp_path: Path) -> None:
 
 # --- launch files ---------------------------------------------------------------------------
 
-def _launch_nodes(path: Path) -> list[tuple[str, str, str]]:
-    tree = ast.parse(path.read_text())
-    out = []
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and getattr(node.func, 'id', '') == 'Node':
-            kw = {k.arg: k.value for k in node.keywords}
-            out.append(tuple(ast.literal_eval(kw[k]) for k in ('package', 'executable',
-                                                               'name')))
-    return out
+class _Launch:
+    """Stand-ins for ``launch`` and ``launch_ros`` (not installable from the wheels): each
+    action records its arguments, and a LaunchConfiguration reads the test's context."""
+
+    class Action:
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            self.args, self.kwargs = args, kwargs
+
+    class LaunchConfiguration(Action):
+        def perform(self, context: dict[str, str]) -> str:
+            return context[self.args[0]]
+
+    @classmethod
+    def install(cls, monkeypatch: pytest.MonkeyPatch) -> None:
+        import types
+        mods = {name: types.ModuleType(name) for name in (
+            'launch', 'launch.actions', 'launch.substitutions', 'launch_ros',
+            'launch_ros.actions')}
+        mods['launch'].LaunchDescription = lambda actions: list(actions)
+        mods['launch.actions'].DeclareLaunchArgument = cls.Action
+        mods['launch.actions'].OpaqueFunction = cls.Action
+        mods['launch.substitutions'].LaunchConfiguration = cls.LaunchConfiguration
+        mods['launch_ros.actions'].Node = cls.Action
+        for name, mod in mods.items():
+            monkeypatch.setitem(sys.modules, name, mod)
+
+
+def _run_launch_file(path: Path, monkeypatch: pytest.MonkeyPatch,
+                     context: dict[str, str] | None = None) -> tuple[list[str], list[Any]]:
+    """The launch file's declared arguments and its node actions, as ros2 launch gets them."""
+    import runpy
+    _Launch.install(monkeypatch)
+    actions = runpy.run_path(str(path))['generate_launch_description']()
+    declared = [a.args[0] for a in actions if a.kwargs.get('default_value') is not None
+                or 'description' in a.kwargs]
+    nodes = [a for a in actions if 'executable' in a.kwargs]
+    for a in actions:
+        if 'function' in a.kwargs:     # OpaqueFunction: runs with the launch context
+            nodes += a.kwargs['function'](context or {})
+    return declared, nodes
+
+
+def _node_rows(nodes: list[Any]) -> list[tuple[str, str, str]]:
+    return [(n.kwargs['package'], n.kwargs['executable'], n.kwargs['name']) for n in nodes]
 
 
 @pytest.mark.parametrize('robot', sorted(load_robots()))
-def test_robot_launch_file_matches_the_graph_description(robot: str) -> None:
+def test_robot_launch_file_matches_the_graph_description(
+        robot: str, monkeypatch: pytest.MonkeyPatch) -> None:
     path = LAUNCH_DIR / f'{robot}.launch.py'
-    expected = [(n.package, n.executable, n.name) for n in robot_graph(robot, load_robots())]
-    assert _launch_nodes(path) == expected
-    assert f"ROBOT = '{robot}'" in path.read_text()
+    graph = robot_graph(robot, load_robots())
+    declared, nodes = _run_launch_file(path, monkeypatch)
+    assert declared == ['namespace']
+    assert _node_rows(nodes) == [(n.package, n.executable, n.name) for n in graph]
+    assert [n.kwargs['parameters'] for n in nodes] == [[dict(n.parameters)] for n in graph]
+    assert all(n.kwargs['namespace'].args == ('namespace',) for n in nodes)
 
 
-def test_session_launch_file_matches_the_trial_graph() -> None:
-    p = load_protocol('elbow-follow')
-    expected = [(n.package, n.executable, n.name)
-                for n in trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot)]
-    assert _launch_nodes(LAUNCH_DIR / 'session.launch.py') == expected
+def test_session_launch_file_matches_the_trial_graph(monkeypatch: pytest.MonkeyPatch) -> None:
+    p = load_protocol('rehabroby-dob')
+    context = {'protocol': 'rehabroby-dob', 'trial': '1', 'short': 'false',
+               'bag_dir': 'bags', 'namespace': ''}
+    declared, nodes = _run_launch_file(LAUNCH_DIR / 'session.launch.py', monkeypatch, context)
+    assert set(declared) == set(context)
+    graph = trial_graph(p.trials[1], bag_dir=f'bags/{p.trials[1].label}',
+                        session_id='launch-rehabroby-dob', protocol_id=p.id,
+                        robot_config=p.robot, shape='nodes')
+    assert _node_rows(nodes) == [(n.package, n.executable, n.name) for n in graph]
+    params = {n.kwargs['name']: n.kwargs['parameters'][0] for n in nodes}
+    assert params['controller']['gains.use_estimator'] is True
+    assert params == {n.name: dict(n.parameters) for n in graph}
 
 
 def test_launch_parameters_come_from_the_description() -> None:
@@ -265,8 +314,8 @@ def test_fast_path_graph_hosts_sim_and_controller_in_one_process(
     from rehab_bringup.process import ProcessGroup
 
     p = load_protocol('rehabroby-dob')
-    plain = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot)
-    fast = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot, fast_path=True)
+    plain = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot, shape='nodes')
+    fast = trial_graph(p.trials[0], bag_dir='bag', robot_config=p.robot, shape='fastpath')
     roles = [n.role for n in fast]
     assert roles == ['recorder', 'fastpath', 'supervisor', 'trajectory', 'metrics']
     host = fast[1]
@@ -298,3 +347,48 @@ def test_fast_path_graph_hosts_sim_and_controller_in_one_process(
     assert set(doc) == {'/**/sim', '/**/controller'}
     for node in ('sim', 'controller'):
         assert doc[f'/**/{node}']['ros__parameters'] == dict(host.nodes[node])
+
+
+def test_station_graph_hosts_the_loop_in_one_process_and_is_the_real_time_default() -> None:
+    """--realtime: one station_node process (sim, trajectory, controller, supervisor), each
+    node's parameters as in the one-process-per-node graph; metrics and recorder beside."""
+    from rehab_bringup.core.graph import STATION, default_shape
+
+    p = load_protocol('finger-game', short=True)
+    assert default_shape(lockstep=False) == default_shape(lockstep=True) == 'station'
+    for lockstep in (True, False):
+        plain = trial_graph(p.trials[0], lockstep=lockstep, bag_dir='bag',
+                            robot_config=p.robot, shape='nodes')
+        station = trial_graph(p.trials[0], lockstep=lockstep, bag_dir='bag',
+                              robot_config=p.robot, shape='station')
+        assert [n.role for n in station] == ['recorder', 'station', 'metrics']
+        host = station[1]
+        assert (host.package, host.executable, host.name) == STATION
+        by_role = {n.role: n for n in plain}
+        assert set(host.nodes) == {'sim', 'trajectory', 'controller', 'supervisor'}
+        for node, params in host.nodes.items():
+            assert dict(params) == dict(by_role[node].parameters), node
+    realtime = trial_graph(p.trials[0], lockstep=False, bag_dir='bag', robot_config=p.robot)
+    assert [n.role for n in realtime] == ['recorder', 'station', 'metrics']
+    with pytest.raises(ValueError, match='graph shape'):
+        trial_graph(p.trials[0], shape='cluster')
+
+
+def test_the_canopen_driver_replaces_the_sim_with_emulated_drives_and_the_driver() -> None:
+    """--driver canopen-emulated: the sim role is played by emulated_drives (the plant and
+    the person) and canopen_driver_node on one local bus channel, every node its own process;
+    each gets the sim parameters it takes."""
+    p = load_protocol('elbow-follow', short=True)
+    plain = node_parameters(trial_graph(p.trials[0], robot_config=p.robot, shape='nodes'))
+    specs = trial_graph(p.trials[0], robot_config=p.robot, driver='canopen-emulated',
+                        can_channel='bus-7')
+    by_exe = {s.executable: s for s in specs}
+    assert 'sim_node' not in by_exe and 'station_node' not in by_exe
+    emu, drv = by_exe['emulated_drives'], by_exe['canopen_driver_node']
+    assert emu.parameters['can_channel'] == drv.parameters['can_channel'] == 'bus-7'
+    assert emu.parameters['patient'] == plain['sim']['patient']
+    assert drv.parameters['mode'] == plain['sim']['mode'] and 'patient' not in drv.parameters
+    with pytest.raises(ValueError, match='shape nodes'):
+        trial_graph(p.trials[0], driver='canopen-emulated', shape='station')
+    with pytest.raises(ValueError, match='driver'):
+        trial_graph(p.trials[0], driver='ethercat')

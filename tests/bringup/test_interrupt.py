@@ -14,8 +14,21 @@ from pathlib import Path
 import pytest
 
 from rehab_bringup.process import session_processes
+from rehab_sim.ros_util import SHUTDOWN_DEADLINE_S
 
 EXE = str(Path(sys.executable).parent / 'rehab-session')
+
+
+def _describe(pid: int) -> str:
+    """A leftover process as a failure message shows it: its command and what it waits in."""
+    proc = Path('/proc') / str(pid)
+    try:
+        cmd = proc.joinpath('cmdline').read_bytes().replace(b'\0', b' ').decode()[:200]
+        wchan = proc.joinpath('wchan').read_text()
+        threads = len(list(proc.joinpath('task').iterdir()))
+    except OSError as exc:
+        return f'{pid}: {exc}'
+    return f'{pid}: {cmd} (wchan {wchan}, {threads} threads)'
 
 
 def _read_bag(bag: Path) -> dict[str, int]:
@@ -79,11 +92,11 @@ def test_ctrl_c_mid_trial_leaves_no_process_and_a_readable_bag(tmp_path: Path,
 
 
 @pytest.mark.graph
-@pytest.mark.xfail(strict=False, reason='CI rehearsal 0f2dc09: one node of 12 outlived '
-                   'the 30 s bound after SIGTERM; under investigation')
 def test_a_killed_runner_takes_its_nodes_with_it(tmp_path: Path, domain: int) -> None:
     """SIGKILL (e.g. a CI timeout) gives the runner no chance to clean up: the nodes must
-    still stop, or a lock-step graph steps on forever and loads the machine."""
+    still stop, or a lock-step graph steps on forever and loads the machine. (Once one node
+    of 12 outlived the bound in a CI rehearsal, its clean shutdown stuck; since then every
+    node's shutdown guard ends it 20 s after the stop: rehab_sim.ros_util.guard_shutdown.)"""
     proc = subprocess.Popen([EXE, 'elbow-follow', '--out', str(tmp_path), '--domain-id',
                              str(domain)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, start_new_session=True)
@@ -102,10 +115,12 @@ def test_a_killed_runner_takes_its_nodes_with_it(tmp_path: Path, domain: int) ->
         assert session_processes(str(folder)), 'no node processes found while running'
         proc.kill()
         proc.wait(timeout=10.0)
-        deadline = time.monotonic() + 30.0
+        # Each node's shutdown guard ends it SHUTDOWN_DEADLINE_S after its runner died.
+        deadline = time.monotonic() + SHUTDOWN_DEADLINE_S + 15.0
         while session_processes(str(folder)) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert session_processes(str(folder)) == []
+        left = session_processes(str(folder))
+        assert left == [], [_describe(pid) for pid in left]
     finally:
         if folder is not None:
             for pid in session_processes(str(folder)):

@@ -26,10 +26,13 @@ KNOWN: dict[str, str] = {}
 NOISY: set[str] = set()
 
 
-#: Short variants CI runs (one or more per seed, the quickest); every other short variant
-#: is marked slow and runs on demand with `pytest -m slow tests/bringup`, so that the whole
-#: CI stays well inside 30 minutes on a 2-core machine.
-CI_SHORT = {'elbow-impedance', 'rehabroby-dob', 'arm-reaching', 'lowerlimb-impact'}
+#: Short variants CI runs through the whole graph (bags, folder, verdicts); every other
+#: short variant is marked slow and runs on demand with `pytest -m slow tests/bringup`.
+#: In CI the whole graph runs elbow-follow in a namespace (below); every protocol's
+#: verdicts come from the in-process tier (tests/bringup/test_protocol_inprocess.py, the
+#: same cores in the station's tick order, a graph run's metrics to 1e-9). elbow-impedance
+#: and rehabroby-dob (48 and 41 s of a loaded CI run) moved to make test-all.
+CI_SHORT: set[str] = set()
 
 
 def _short_params(names: list[str]) -> list:  # noqa: ANN001
@@ -52,6 +55,10 @@ def _check(run, protocol: str) -> None:  # noqa: ANN001
         assert (run.folder / name).is_file(), name
     bags = sorted((run.folder / 'bag').iterdir())
     assert bags and all(list(b.glob('*.mcap')) for b in bags)
+    # About a person: the folder and everything in it is the owner's only.
+    assert run.folder.stat().st_mode & 0o077 == 0
+    assert all(p.stat().st_mode & 0o077 == 0 for p in run.folder.rglob('*')), \
+        [str(p) for p in run.folder.rglob('*') if p.stat().st_mode & 0o077][:5]
     failed = [v for v in run.verdicts() if not v['passed']]
     assert run.returncode == 0 and not failed, f'{failed}\n{run.explain()}'
 
@@ -116,6 +123,7 @@ def test_default_session_with_a_moderate_patient_under_two_minutes(tmp_path: Pat
     assert run.wall < 120.0, run.explain()
 
 
+@pytest.mark.slow   # the station shape (the default) covers the in-process loop in CI
 @pytest.mark.graph
 def test_fast_path_session_holds_like_the_default(tmp_path: Path, domain: int) -> None:
     """The seed-000 follow protocol with the controller inside the sim's loop: the same
@@ -126,6 +134,28 @@ def test_fast_path_session_holds_like_the_default(tmp_path: Path, domain: int) -
                       SHORT_TIMEOUT)
     _check(run, 'elbow-follow')
     config = yaml.safe_load((run.folder / 'config.yaml').read_text())
-    assert config['options']['fast_path'] is True
+    assert config['options']['shape'] == 'fastpath'
     assert [n['executable'] for n in config['graph']].count('fastpath_node') == 1
     assert not {'sim_node', 'controller_node'} & {n['executable'] for n in config['graph']}
+
+
+@pytest.mark.realtime   # make test-all: a loaded 2-core CI machine cannot hold their rate
+@pytest.mark.graph
+@pytest.mark.timeout(SHORT_TIMEOUT + 60.0)
+@pytest.mark.parametrize('protocol', list_protocols())
+def test_short_protocol_holds_in_real_time(protocol: str, tmp_path: Path, domain: int) -> None:
+    """`rehab-session <id> --short --realtime` as a user types it: the station process
+    paces the loop on the wall clock; every verdict holds, no trial stops on stale data or
+    a limit, and the driver's loop kept its rate."""
+    import json
+
+    import yaml
+
+    run = run_session([protocol, '--short', '--realtime', '--quiet'], tmp_path, domain,
+                      SHORT_TIMEOUT)
+    _check(run, protocol)
+    config = yaml.safe_load((run.folder / 'config.yaml').read_text())
+    assert config['options']['shape'] == 'station'
+    trials = json.loads((run.folder / 'metrics.json').read_text())['trials']
+    assert all(t['status'] == 'done' and not t.get('pre_start_resets') for t in trials), \
+        run.explain()

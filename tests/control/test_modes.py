@@ -212,3 +212,20 @@ def test_added_assistance_is_not_cancelled_by_the_disturbance_observer() -> None
     # near zero; not told, it learns the PD assistance as a "disturbance" and fights it.
     assert err_with < 1e-3 and err_with < err_without
     assert d_with < 0.25 * d_without
+
+
+def test_robot_time_going_back_never_scales_the_held_offset_up() -> None:
+    """Issue 15 item 3: after a transition the held offset decays as 1 - (t - t0) / blend;
+    robot time jumping back (60.2 s -> 0) made that factor 121 and the effort the full limit
+    in a state whose effort is zero. The factor is clamped to [0, 1]."""
+    pol = ModePolicy(ModeConfig(blend_time=0.5), LIMIT)
+    pol.step(0.0, State.RUNNING, Mode.ACTIVE_ASSIST, inp(0.0), Constant(0.0))
+    for k in range(1, 200):
+        t = 60.0 + k * DT
+        out = pol.step(t, State.RUNNING, Mode.ACTIVE_ASSIST, inp(t), Constant(0.2))
+    assert out.effort[0] == pytest.approx(0.2)
+    out = pol.step(60.2, State.PAUSED, Mode.ACTIVE_ASSIST, inp(60.2), Constant(0.2))
+    held = float(out.effort[0])                      # the bumpless start of PAUSED
+    assert abs(held) <= 0.2 + 1e-9
+    out = pol.step(0.0, State.PAUSED, Mode.ACTIVE_ASSIST, inp(0.0), Constant(0.2))
+    assert abs(out.effort[0]) <= abs(held) + 1e-9 < LIMIT[0]

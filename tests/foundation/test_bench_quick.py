@@ -1,4 +1,4 @@
-"""`bench/run.py --quick` as CI's smoke test of the benchmark suite (issue #8).
+"""`bench/run.py --quick` as the smoke test of the benchmark suite (issue #8; make test-all).
 
 Every benchmark runs (short durations) and the result file has the documented shape. No
 timing is asserted: the quick run never fails on a target, only on a benchmark that
@@ -21,6 +21,9 @@ ROW_KEYS = {'name', 'value', 'unit', 'limit', 'ratio', 'target', 'met', 'benchma
 QUICK_TIMEOUT = 420.0
 
 
+# 2+ minutes of CI for a smoke run of every benchmark (timings never asserted): in
+# `make test-all`, not in the CI set (`make bench-quick` runs the same on its own).
+@pytest.mark.slow
 @pytest.mark.graph
 @pytest.mark.timeout(QUICK_TIMEOUT + 60)
 def test_quick_bench_runs_every_benchmark(tmp_path: Path) -> None:

@@ -5,9 +5,15 @@ impedance + free-regressor law, compliant around the target) runs, the patient m
 elbow along the rehabilitation sinusoid; every 2 s the supervisor compares the deviation
 with epsilon = 1.5 deg and assists by position control when it is exceeded. A relaxed
 patient falls behind and needs more assistance than a healthy one.
+
+``slow`` (make test-all): two graph sessions, 40-80 s of CI; the same comparison through the
+in-process loop (the same cores in the station's tick order) is in CI:
+tests/bringup/test_assistance_inprocess.py.
 """
 
 from __future__ import annotations
+
+import pytest
 
 from rehab_interfaces.msg import SessionState
 from rehab_interfaces.srv import StartSession
@@ -46,6 +52,7 @@ def assistances(graph: Graph, ros: RosClient, patient: str) -> SessionState:
     return final
 
 
+@pytest.mark.slow
 def test_relaxed_patient_needs_more_assistance_than_healthy(graph: Graph, ros: RosClient
                                                             ) -> None:
     relaxed = assistances(graph, ros, 'relaxed')

@@ -12,9 +12,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import pytest
 
 from rehab_interfaces.msg import ControllerStatus, SessionState
 from rehab_sim import contract
+from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
 from tests.support.session_steps import start_when_ready, wait_done
 
@@ -35,9 +37,11 @@ class Session:
 def run_session(graph: Graph, ros: RosClient, robot: str, controller: str, patient: str,
                 trajectory: dict[str, Any], mode: int, controller_params: dict[str, Any]
                 | None = None, supervisor_params: dict[str, Any] | None = None,
-                sim_params: dict[str, Any] | None = None, run_time: float = 30.0
-                ) -> Session:
-    """Start the graph, wait for READY, start a session, wait for DONE (bounded)."""
+                sim_params: dict[str, Any] | None = None,
+                run_time: float = timeouts.SESSION) -> Session:
+    """Start the graph, wait for READY, start a session, wait for DONE (bounded: lock-step
+    runs as fast as the machine lets the loop; a loaded CI runner made a 4 s session take
+    more than 30 s of wall time)."""
     graph.start('sim_node', name='sim', params={'robot': robot, 'patient': patient,
                                                 'mode': 'lockstep', **(sim_params or {})})
     graph.start('supervisor_node', name='supervisor',
@@ -74,6 +78,7 @@ def test_elbow_free_regressor_tracks_the_sinusoid(graph: Graph, ros: RosClient) 
     assert not any(st.fault for st in s.status)
 
 
+@pytest.mark.slow   # in CI: the elbow above, and this controller in-process (protocols)
 def test_rehabroby_admittance_dob_tracks_min_jerk(graph: Graph, ros: RosClient) -> None:
     """Seed 002: elbow (theta4) flexion by minimum jerk; flexion is negative on RehabRoby."""
     end = [0.0, 0.0, 0.0, -1.0, 0.0, 0.0]
@@ -91,6 +96,7 @@ def test_rehabroby_admittance_dob_tracks_min_jerk(graph: Graph, ros: RosClient) 
     assert 'd_hat[3]' in s.running()[-1].parameter_name
 
 
+@pytest.mark.slow   # in CI: the elbow above, and this controller in-process (protocols)
 def test_lowerlimb_exp_impedance_tracks_a_knee_move(graph: Graph, ros: RosClient) -> None:
     """Seed 004: hip/knee/ankle moved by minimum jerk with controller B's law (relaxed)."""
     s = run_session(graph, ros, 'lowerlimb', 'exp_impedance', 'relaxed',

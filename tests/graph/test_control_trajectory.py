@@ -130,7 +130,7 @@ def test_notes_stream_on_the_robot_clock(graph: Graph, ros: RosClient) -> None:
 
 def test_every_kind_builds_and_starts_at_the_current_position() -> None:
     """build_generator (pure) for each kind: shapes, and no target jump at the start."""
-    from rehab_control.nodes.trajectory_node import KINDS, TrajectoryConfig, build_generator
+    from rehab_control.core.player import KINDS, TrajectoryConfig, build_generator
 
     current2 = np.array([0.01, 0.02])
     cases = {
@@ -160,7 +160,7 @@ def test_every_kind_builds_and_starts_at_the_current_position() -> None:
 def test_centre_out_approaches_home_only_when_the_hand_is_away_from_it() -> None:
     """Over 1 mm from home a 1 s approach move comes first; within 1 mm the reaches start
     at home (a sub-millimetre step, not a move that shifts the whole exercise by 1 s)."""
-    from rehab_control.nodes.trajectory_node import TrajectoryConfig, build_generator
+    from rehab_control.core.player import TrajectoryConfig, build_generator
 
     cfg = TrajectoryConfig(kind='centre_out', home=(0.0, 0.35), radius=0.15, n_targets=4,
                            seed=5)

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
@@ -65,6 +66,7 @@ def run(graph: Graph, ros: RosClient, tmp_path: Path, fastpath: bool) -> dict[st
             'robot': robot, 'diagnostics': diagnostics, 'states': states}
 
 
+@pytest.mark.slow   # the non-default shape (--shape fastpath): 30-43 s of CI, make test-all
 def test_fastpath_tracks_like_the_two_process_loop(graph: Graph, ros: RosClient,
                                                    tmp_path: Path) -> None:
     fast = run(graph, ros, tmp_path, fastpath=True)

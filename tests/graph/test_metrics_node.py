@@ -10,6 +10,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from rehab_interfaces.msg import Metrics, Note, NoteArray, NoteResult, RobotState, Target
 from rehab_interfaces.srv import Summary
+from rehab_metrics.core.notes_judge import JudgeConfig
 from rehab_metrics.core.session import SessionAnalyzer
 from rehab_sim import contract
 from tests.metrics.test_session import _stamp, state, target
@@ -52,7 +53,9 @@ def _stream() -> list[tuple[str, object]]:
 
 
 def test_live_metrics_equal_offline(graph: Graph, ros: RosClient) -> None:
-    proc = graph.start('metrics_node', name='metrics', params={'series_dt': 0.05})
+    # the subject's isometric maximum (seed 003: measured before the game), 30 N per finger
+    proc = graph.start('metrics_node', name='metrics',
+                       params={'series_dt': 0.05, 'note_isometric_max': [30.0, 30.0]})
     results = ros.collector(NoteResult, contract.NOTE_RESULT, contract.status_qos(100))
     metrics = ros.collector(Metrics, contract.METRICS, contract.status_qos(100))
     pubs = {topic: ros.node.create_publisher(tp, topic, _deep_qos())
@@ -93,7 +96,7 @@ def test_live_metrics_equal_offline(graph: Graph, ros: RosClient) -> None:
 
     ros.spin_until(all_received, timeouts.NODE_START, 'the metrics node to receive every message')
     assert live['input']['late'] == 0, live['input']
-    offline = SessionAnalyzer()
+    offline = SessionAnalyzer(judge_config=JudgeConfig(isometric_max=(30.0, 30.0)))
     offline.feed_all((topic, 0.0, msg) for topic, msg in stream)
     expected = offline.summary()
     assert live['trials'] == expected['trials']

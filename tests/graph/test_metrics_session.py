@@ -3,9 +3,11 @@ recorder): the live summary of metrics_node equals rehab-analyze on the recorded
 
 from __future__ import annotations
 
+import io
 import json
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import Metrics, SessionState
@@ -51,6 +53,28 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
                    for t in TOPICS)
 
     ros.spin_until(recorder_subscribed, timeouts.NODE_START, 'the recorder subscriptions')
+    # Equality needs both observers to get every stream from before the trial on: a
+    # subscription that exists has not always matched its publisher yet (once in CI the
+    # metrics node's effort_command reader matched mid-trial). The controller answers every
+    # state from tick 0, so both must have counted each per-tick stream and the status.
+    streams = {'robot_state': contract.ROBOT_STATE, 'target': contract.TARGET,
+               'effort_command': contract.EFFORT_COMMAND, 'status': contract.CONTROLLER_STATUS}
+    recorded: dict[str, int] = {}
+
+    def on_diagnostics(msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key.endswith('/received'):
+                    recorded[kv.key[:-len('/received')]] = int(kv.value)
+    ros.node.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, on_diagnostics, 10)
+
+    def observers_receive_every_stream() -> bool:
+        reply = ros.call(Summary, 'summary')
+        got = json.loads(reply.json)['input']['received'] if reply.success else {}
+        return (all(got.get(k, 0) > 0 for k in streams)
+                and all(recorded.get('/' + t, 0) > 0 for t in streams.values()))
+    ros.spin_until(observers_receive_every_stream, timeouts.NODE_START,
+                   'the metrics node and the recorder to receive every stream')
     start_when_ready(ros, states, SessionState.MODE_PASSIVE, 'metrics-live', 'p7')
     wait_done(ros, states)
     done_at = _stamp_s(states[-1])
@@ -76,10 +100,25 @@ def test_live_summary_equals_offline_analysis(graph: Graph, ros: RosClient,
     ticks = sorted(m.msg.tick for m in BagReader(bag).messages(['/' + contract.ROBOT_STATE]))
     gaps = [(a, b) for a, b in zip(ticks, ticks[1:], strict=False) if b - a > 1]
     assert not gaps, f'the bag lost robot_state ticks (recorder / bag writer): {gaps[:5]}'
+    # ... and so is controller/status (50 Hz) inside the trial (before it, the recorder may
+    # have joined the topic late: the analyzer pairs no trial sample with an earlier status).
+    status = sorted(_stamp_s(m.msg) for m in BagReader(bag).messages(
+        ['/' + contract.CONTROLLER_STATUS]))
+    trial = live['trials'][0]
+    inside = [t for t in status if trial['start'] <= t <= trial['end']]
+    assert inside and inside[0] - trial['start'] < 0.03, (trial['start'], status[:3])
+    holes = [(a, b) for a, b in zip(inside, inside[1:], strict=False) if b - a > 0.03]
+    assert not holes, f'the bag lost controller/status messages in the trial: {holes[:5]}'
+    assert live['input']['late'] == 0, \
+        f'the metrics node got events after their analysis window (DDS delivery): {live["input"]}'
     assert live['input']['missing_ticks'] == 0, \
         f'the metrics node lost robot_state ticks (DDS delivery under load): {live["input"]}'
     assert analyze.main([str(tmp_path / 'session'), '--quiet']) == 0
     offline = json.loads((tmp_path / 'session' / 'metrics.json').read_text())
+    # rehab-analyze decodes the recorded bytes in bulk; one message at a time gives the same
+    single = analyze.analyze_bag(bag, progress=False, notices=io.StringIO(), bulk=False)
+    assert json.dumps(single['trials']) == json.dumps(offline['trials'])
+    assert json.dumps(single['session']) == json.dumps(offline['session'])
     assert offline['source']['complete']
     assert len(live['trials']) == 1 and live['trials'][0]['metrics']['samples'] > 2000
     for lt, ot in zip(live['trials'], offline['trials'], strict=True):

@@ -75,7 +75,7 @@ def wait_received(ros: RosClient, status: list[DiagnosticArray], counts: dict[st
 
 def start_recorder(graph: Graph, output: Path, **params: Any) -> Any:
     values: dict[str, Any] = {'output': str(output), 'robot': 'elbow', 'protocol': 'p1',
-                              'mode': 'active_assist', 'subject_id': 'S042',
+                              'mode': 'active_assist', 'subject_id': 's042',
                               # YAML-quoted so that ROS reads it as a string, not a mapping
                               'parameters': '\'{"gain": 2}\'', 'discovery_period': 0.2}
     values.update(params)
@@ -92,7 +92,7 @@ def test_counts_match_exactly_at_1khz(graph: Graph, ros: RosClient, tmp_path: Pa
     latched = node.create_publisher(SessionState, f'{NS}/{contract.SUPERVISOR_STATE}',
                                     contract.latched_qos())
     # Published before the recorder exists: only transient-local durability delivers it.
-    latched.publish(SessionState(state=SessionState.STATE_RUNNING, subject_id='S042'))
+    latched.publish(SessionState(state=SessionState.STATE_RUNNING, subject_id='s042'))
     status = ros.collector(DiagnosticArray, contract.DIAGNOSTICS)
 
     out = tmp_path / 'session_bag'
@@ -139,9 +139,9 @@ def test_counts_match_exactly_at_1khz(graph: Graph, ros: RosClient, tmp_path: Pa
     positions = [m.msg.position[0] for m in reader.messages(f'{NS}/joint_states')]
     assert positions == [0.001 * k for k in range(n)]
     latched_msgs = list(reader.messages(f'{NS}/supervisor/state'))
-    assert len(latched_msgs) == 1 and latched_msgs[0].msg.subject_id == 'S042'
+    assert len(latched_msgs) == 1 and latched_msgs[0].msg.subject_id == 's042'
     assert reader.topics[f'{NS}/robot_state'] == 'rehab_interfaces/msg/RobotState'
-    assert reader.metadata['subject_id'] == 'S042' and reader.metadata['robot'] == 'elbow'
+    assert reader.metadata['subject_id'] == 's042' and reader.metadata['robot'] == 'elbow'
     assert '/diagnostics' in reader.topics        # the namespace default adds /diagnostics
 
     info = yaml.safe_load((out / 'metadata.yaml').read_text())['rosbag2_bagfile_information']

@@ -42,7 +42,7 @@ LATCHED = format_qos_profiles([qos_to_dict(contract.latched_qos())])
 
 
 def make_bag(path: Path) -> None:
-    with BagWriter(path, metadata={'robot': 'elbow', 'subject_id': 'S001'}) as writer:
+    with BagWriter(path, metadata={'robot': 'elbow', 'subject_id': 's001'}) as writer:
         writer.add_topic(f'{NS}/robot_state', 'rehab_interfaces/msg/RobotState', RELIABLE)
         writer.add_topic(f'{NS}/notes', 'rehab_interfaces/msg/NoteArray', RELIABLE)
         writer.add_topic(f'{NS}/supervisor/state', 'rehab_interfaces/msg/SessionState', LATCHED)

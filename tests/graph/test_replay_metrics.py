@@ -65,7 +65,7 @@ TYPES = {
 
 def _session_state(t: float, st: int, assists: int, assist_time: float) -> SessionState:
     m = SessionState(state=st, mode=SessionState.MODE_ACTIVE_ASSIST, session_id='replay-1',
-                     protocol='finger-notes', subject_id='S023', trial=1,
+                     protocol='finger-notes', subject_id='s023', trial=1,
                      assistance_count=assists, assistance_time=assist_time)
     _stamp(m, t)
     return m
@@ -128,7 +128,7 @@ def make_session_bag(path: Path) -> dict[str, int]:
     """Write the session as recorder_node would have; returns the message count per topic
     (keyed as the summary's ``input.received``)."""
     counts = dict.fromkeys(KEYS.values(), 0)
-    with BagWriter(path, metadata={'robot': 'finger', 'subject_id': 'S023'}) as writer:
+    with BagWriter(path, metadata={'robot': 'finger', 'subject_id': 's023'}) as writer:
         for name in ANALYZED:
             writer.add_topic('/' + name, TYPES[name],
                              format_qos_profiles([qos_to_dict(QOS[name])]))
@@ -196,7 +196,7 @@ def test_replayed_bag_gives_a_fresh_metrics_node_the_offline_summary(
 
     assert live['input']['late'] == 0 == offline['input']['late'], live['input']
     assert live['input']['missing_ticks'] == 0 and live['input']['rejected'] == {}
-    assert live['subject_id'] == offline['subject_id'] == 'S023'
+    assert live['subject_id'] == offline['subject_id'] == 's023'
     assert len(live['trials']) == 1
     trial = live['trials'][0]['metrics']
     assert trial['samples'] == int(TRIAL_S * RATE_HZ)

@@ -52,7 +52,7 @@ def _run(judge: NoteJudge) -> list:
 
 
 def test_hit_miss_and_return_to_neutral() -> None:
-    judge = NoteJudge(JudgeConfig())
+    judge = NoteJudge(JudgeConfig(isometric_max=(30.0, 30.0)))
     for n in NOTES:
         judge.add(n)
     outcomes = {o.id: o for o in _run(judge)}
@@ -70,7 +70,8 @@ def test_hit_miss_and_return_to_neutral() -> None:
     assert abs(outcomes[3].position_error) < 1e-9
     # note 4: reached 0.4 s late, outside the +-0.25 s window
     assert not outcomes[4].hit
-    # note 5 (blocked): never a hit, effort 15 / 30, individuation (3/30) / (15/30)
+    # note 5 (blocked): never a hit, effort 15 / 30 (the subject's isometric maximum),
+    # individuation (3/30) / (15/30)
     b = outcomes[5]
     assert b.blocked and not b.hit
     assert b.effort == pytest.approx(0.5, rel=1e-3)
@@ -94,7 +95,7 @@ def test_without_the_neutral_rule_note_3_would_hit() -> None:
 
 
 def test_summary_and_finish() -> None:
-    judge = NoteJudge(JudgeConfig())
+    judge = NoteJudge(JudgeConfig(isometric_max=(30.0, 30.0)))
     for n in NOTES:
         judge.add(n)
     _run(judge)

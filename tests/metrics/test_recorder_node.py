@@ -76,3 +76,19 @@ def test_stop_answers_only_when_the_bag_is_complete(recorder: RecorderNode) -> N
     again = recorder._on_stop(Trigger.Request(), Trigger.Response())
     assert not again.success and 'already stopped' in again.message
     assert BagReader(recorder.bag_path).message_count == n
+
+
+def test_a_subject_id_that_is_not_a_pseudonym_is_refused_before_anything_is_written(
+        tmp_path: Path) -> None:
+    """Issue 15: subject_id goes into the bag's metadata; a name or a birth date is refused
+    with the rule, and no bag directory is created."""
+    from rehab_metrics.nodes.recorder_node import RecorderConfig
+    from rehab_sim.core.pseudonym import PseudonymError
+
+    for bad in ('Jane.Doe-1950-03-14', 'JaneDoe', 'p1 jane'):
+        with pytest.raises(PseudonymError, match='pseudonym|year'):
+            RecorderConfig(output=str(tmp_path / 'bag'), topics=('robot_state',),
+                           subject_id=bad)
+    assert RecorderConfig(output=str(tmp_path / 'bag'), topics=('robot_state',),
+                          subject_id='healthy-s00').subject_id == 'healthy-s00'
+    assert not (tmp_path / 'bag').exists()

@@ -16,6 +16,7 @@ from rehab_interfaces.msg import (
     SessionState,
     Target,
 )
+from rehab_metrics.core.notes_judge import JudgeConfig
 from rehab_metrics.core.session import AnalyzerConfig, Scope, SessionAnalyzer
 
 RATE = 100.0
@@ -230,7 +231,8 @@ def test_note_game_stream_emits_note_records(origin: str) -> None:
     t_start = 10.0   # the trial starts at stamp 10 s
     # Note.time on the stamp clock (default, as the trajectory node sends it) or relative
     # to the trial start
-    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.1, note_time_origin=origin))
+    an = SessionAnalyzer(AnalyzerConfig(series_dt=0.1, note_time_origin=origin),
+                         JudgeConfig(isometric_max=(30.0,)))
     shift = t_start if origin == 'clock' else 0.0
     notes = NoteArray()
     _stamp(notes, 0.5)
@@ -373,3 +375,23 @@ def test_task_target_without_matching_coordinates_is_untracked() -> None:
     s = an.summary()
     assert s['input']['untracked_samples'] == 50
     assert s['trials'] == []
+
+
+def test_more_samples_than_one_stage_lose_none_and_reading_changes_nothing() -> None:
+    """A trial of more than STAGE_ROWS scored samples fed with nothing reading the analyzer
+    in between (an offline bag, the in-process loop) gives what a live analyzer read every
+    second gives: no sample's tracking rows go with the stage flushed at its arrival."""
+    from rehab_metrics.core.session import STAGE_ROWS
+
+    events = elbow_events(cycles=int(STAGE_ROWS / (PERIOD * RATE)) + 2)
+    scored = sum(1 for topic, _t, _m in events if topic == 'robot_state')
+    assert scored > STAGE_ROWS
+    alone, read = SessionAnalyzer(), SessionAnalyzer()
+    alone.feed_all(events)
+    for i, (topic, t, msg) in enumerate(events):
+        read.feed(topic, t, msg)
+        if i % int(3 * RATE) == 0:
+            read.snapshot()
+    a, b = alone.summary(), read.summary()
+    assert a['trials'][0]['metrics']['samples'] == scored
+    assert a['trials'][0]['metrics'] == b['trials'][0]['metrics']

@@ -107,3 +107,15 @@ def test_task_force_maps_to_joint_torques_by_the_transposed_jacobian() -> None:
         np.dot(wrench, kin.parallel_jacobian(pose) @ strokes_rate))
     with pytest.raises(ValueError, match='no task-space'):
         kin.task_effort_to_joints('elbow', np.zeros(1), np.zeros(0), np.zeros(1))
+
+
+def test_solve2_equals_numpy_and_refuses_a_singular_matrix() -> None:
+    from rehab_sim.core.kinematics import KinematicsError, solve2
+
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        a = rng.normal(size=(2, 2))
+        b = rng.normal(size=2)
+        assert np.allclose(solve2(a, b), np.linalg.solve(a, b), rtol=1e-9, atol=1e-12)
+    with pytest.raises(KinematicsError, match='singular'):
+        solve2(np.array([[1.0, 2.0], [2.0, 4.0]]), np.ones(2))

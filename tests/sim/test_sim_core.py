@@ -55,7 +55,7 @@ def test_velocity_limit_damps_the_excess() -> None:
     assert limited and tau[0] == pytest.approx(-b * excess)
 
 
-def test_watchdog_safe_damping_after_timeout() -> None:
+def test_watchdog_stop_after_timeout_brakes_and_holds() -> None:
     cfg = SimConfig(watchdog_timeout=0.02)
     sim = Simulator('finger', cfg)
     names = sim.robot.joint_names
@@ -63,7 +63,7 @@ def test_watchdog_safe_damping_after_timeout() -> None:
     st = sim.step()
     assert not st.status & Status.WATCHDOG
     assert st.effort == pytest.approx([5.0, 5.0])
-    # no more commands: held for 20 ms (20 ticks at 1 kHz), then safe damping
+    # no more commands: held for 20 ms (20 ticks at 1 kHz), then the safe stop
     held = 1
     while not sim.state.status & Status.WATCHDOG:
         st = sim.step()
@@ -71,11 +71,23 @@ def test_watchdog_safe_damping_after_timeout() -> None:
         assert held < 100
     assert held - 1 == pytest.approx(20, abs=1)
     assert st.watchdog_trips == 1
-    b = sim.config.safe_damping_gain * sim.robot.effort_limit / sim.robot.velocity_limit
-    st = sim.step()
-    # safe torque opposes motion: -b q' (q' taken at the start of the last substep)
-    assert np.all(st.effort * st.velocity < 0.0)
-    assert np.abs(st.effort) == pytest.approx(b * np.abs(st.velocity), rel=0.1)
+    v_stop = st.velocity.copy()
+    assert np.all(v_stop > 0.1)                          # the fingers were moving
+    # braking: the stop opposes the motion (the finger has no gravity load) and the
+    # speed only falls, to rest
+    rest = 0.02 * sim.robot.velocity_limit
+    states = [sim.step() for _ in range(300)]
+    speed = np.array([np.abs(s.velocity) for s in states])
+    braking = [s for s in states if np.all(s.velocity > rest)]
+    assert braking and all(np.all(s.effort * s.velocity < 0.0) for s in braking)
+    assert np.all(speed <= v_stop + 1e-9)
+    at_rest = next(i for i, s in enumerate(states) if np.all(np.abs(s.velocity) < rest))
+    assert at_rest < 50                                  # 50 ms
+    # then it holds where it came to rest
+    q_rest = states[at_rest].position
+    assert all(np.all(np.abs(s.position - q_rest) < 1e-3) for s in states[at_rest:])
+    assert np.all(np.abs(states[-1].velocity) < 1e-3)
+    assert all(s.status & Status.WATCHDOG for s in states)
 
 
 def test_watchdog_reported_while_a_rejection_holds_safe_damping() -> None:
@@ -104,16 +116,66 @@ def test_watchdog_reported_while_a_rejection_holds_safe_damping() -> None:
     assert st.effort[0] == pytest.approx(0.2)
 
 
-def test_estop_forces_safe_damping() -> None:
+def test_estop_holds_the_limb_against_gravity() -> None:
     sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    gravity = 0.225 * np.sin(1.0)    # seed 000: G l sin(theta), G = 1.5 N at l = 0.15 m
     sim.set_estop(True)
     _cmd(sim, 1.0)
     st = sim.step()
     assert st.status & Status.ESTOP
-    assert abs(st.effort[0]) < 0.01  # -b q', starting from rest (not the 1 N m command)
+    # the stop holds the forearm up (not the 1 N m command, not zero: it would fall)
+    assert st.effort[0] == pytest.approx(gravity, abs=1e-3)
+    for _ in range(1000):            # 1 s
+        _cmd(sim, 1.0)
+        st = sim.step()
+    assert st.status & Status.ESTOP
+    assert st.position[0] == pytest.approx(1.0, abs=1e-3)
+    assert abs(st.velocity[0]) < 1e-3
+    assert st.effort[0] == pytest.approx(gravity, abs=1e-3)
     sim.set_estop(False)
     _cmd(sim, 0.3)
     assert sim.step().effort[0] == pytest.approx(0.3)
+
+
+def test_the_stop_restarts_where_the_limb_is_after_the_source_left_it() -> None:
+    """A stop holds where it came to rest; once commands ran again, the next stop holds
+    where that one begins (the hold is reset when the source leaves the safe stop), and an
+    e-stop during a watchdog stop continues the same stop."""
+    sim = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    sim.set_estop(True)
+    for _ in range(200):
+        st = sim.step()
+    assert st.position[0] == pytest.approx(1.0, abs=1e-3)
+    sim.set_estop(False)
+    for _ in range(400):             # lift it with a command
+        _cmd(sim, 0.6)
+        st = sim.step()
+    assert st.position[0] > 1.1
+    for _ in range(1000):            # the controller dies: the watchdog stop
+        st = sim.step()
+    assert st.status & Status.WATCHDOG
+    held = st.position[0]
+    assert abs(st.velocity[0]) < 1e-3 and held > 1.15
+    sim.set_estop(True)              # the e-stop joins: the same stop goes on
+    for _ in range(500):
+        st = sim.step()
+    assert st.status & Status.ESTOP
+    assert st.position[0] == pytest.approx(held, abs=1e-4)
+
+
+@pytest.mark.parametrize('name', robot_names())
+def test_every_robot_holds_still_in_the_stop(name: str) -> None:
+    """From rest, 1 s of e-stop: nothing moves (gravity, the parallel robot's own gravity
+    compensation and its actuator-to-pose map included), within the effort limits."""
+    sim = Simulator(name)
+    q0 = sim.state.position.copy()
+    sim.set_estop(True)
+    for _ in range(round(1.0 / sim.robot.control_dt)):
+        st = sim.step()
+        assert np.all(np.abs(st.effort) <= sim.robot.effort_limit + 1e-12)
+    assert not st.status & Status.FAULT
+    assert np.all(np.abs(st.position - q0) < 1e-3), (st.position, q0)
+    assert np.all(np.abs(st.velocity) < 1e-3)
 
 
 @pytest.mark.parametrize('names,effort,tick_offset,reason', [
@@ -136,8 +198,16 @@ def test_bad_commands_rejected_counted_never_reach_physics(
     assert st.commands_rejected == 1
     assert st.status & Status.REJECTED_COMMAND
     assert np.all(np.isfinite(sim.data.ctrl))
-    assert abs(st.effort[0]) < 0.7 * 0.5  # safe damping, not the bad (or the old) command
+    # the stop's effort, not the bad (or the old) command: it holds the forearm against
+    # gravity and brakes its slow rise (so no more than the gravity load)
+    gravity = 0.225 * np.sin(st.position[0])
+    assert -0.1 < st.effort[0] <= gravity + 1e-3
     assert sim.data.ctrl[0] != 0.1
+    q = st.position[0]
+    for _ in range(300):             # no good command follows: the stop holds it there
+        st = sim.step()
+        assert st.status & Status.REJECTED_COMMAND
+    assert st.position[0] == pytest.approx(q, abs=1e-3) and abs(st.velocity[0]) < 1e-3
 
 
 def test_duplicate_tick_is_stale() -> None:
@@ -225,3 +295,18 @@ def test_motor_current_from_torque_constant() -> None:
     st = sim.step()
     k_tr = np.array([3.96, 2.77, 16.0664, 1.98, 16.7120, 2.59])
     assert st.motor_current == pytest.approx(st.effort / k_tr)
+
+
+def test_the_planar_arm_stretched_straight_still_steps_and_senses() -> None:
+    """Found by the fuzz suite (tests/faults): at elbow = 0 the hand-force estimate's
+    Jacobian is singular; the step must not raise (a sim node that dies leaves the person
+    without the driver's stop), and the sensor reads the smallest force consistent with the
+    joint torques."""
+    sim = Simulator('planar_arm')
+    sim.reset([0.3, 0.0])
+    sim.set_patient(sim.make_patient(load_profile('arm_healthy'), 0))
+    for _ in range(50):
+        sim.submit_command(sim.state.tick, list(sim.robot.joint_names), [0.5, -0.2])
+        st = sim.step()
+    assert np.isfinite(st.sensor_value).all() and np.isfinite(st.interaction).all()
+    assert not st.status & 16, sim.fault_reason

@@ -86,16 +86,16 @@ def _free_swing(sim: Simulator, seconds: float) -> tuple[np.ndarray, np.ndarray]
 
 def test_elbow_pendulum_period() -> None:
     # I_R theta'' + B_R theta' + G l sin(theta) = tau (seed 000), G = 1.5 N, l = 0.15 m,
-    # I_R = 0.01 kg m^2. theta = 0 is the lower stop, so hold the link about theta0 = 1 rad
+    # I_R = 0.2 kg m^2. theta = 0 is the lower stop, so hold the link about theta0 = 1 rad
     # with a constant torque G l sin(theta0) and let it swing (damping B_R switched off for
     # the period): the linearised stiffness is G l cos(theta0).
-    i_r, gl, theta0 = 0.01, 1.5 * 0.15, 1.0
+    i_r, gl, theta0 = 0.2, 1.5 * 0.15, 1.0
     sim = Simulator('elbow')
     assert sim.model.dof_damping[0] == pytest.approx(0.02)      # B_R
     sim.model.dof_damping[0] = 0.0
     sim.data.qfrc_applied[0] = gl * math.sin(theta0)
     sim.data.qpos[0] = theta0 + 0.02
-    t, q = _free_swing(sim, 6.0)
+    t, q = _free_swing(sim, 20.0)   # period ~8 s
     expected = 2 * math.pi / math.sqrt(gl * math.cos(theta0) / i_r)
     x = q[:, 0] - theta0
     up = np.where((x[:-1] < 0) & (x[1:] >= 0))[0]

@@ -7,12 +7,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 import pytest
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import EffortCommand, RobotState, SessionState
 from rehab_interfaces.srv import SetPatient
 from rehab_sim import contract
+from rehab_sim.core.sim import SimConfig, Simulator
 from tests.support import timeouts
 from tests.support.ros_harness import Graph, RosClient
 
@@ -58,11 +60,11 @@ def _command(state: RobotState, effort: list[float], names: list[str] | None = N
 
 def test_bad_commands_rejected_counted_and_never_applied(graph: Graph, ros: RosClient) -> None:
     bad = {
-        20: lambda s: _command(s, [0.9], names=['shoulder']),
-        40: lambda s: _command(s, [0.9, 0.9]),
+        20: lambda s: _command(s, [-0.9], names=['shoulder']),
+        40: lambda s: _command(s, [-0.9, -0.9]),
         60: lambda s: _command(s, [math.nan]),
         80: lambda s: _command(s, [math.inf]),
-        100: lambda s: _command(s, [0.9], tick=s.tick + 5),  # from the future
+        100: lambda s: _command(s, [-0.9], tick=s.tick + 5),  # from the future
     }
 
     def policy(s: RobotState) -> EffortCommand:
@@ -74,13 +76,26 @@ def test_bad_commands_rejected_counted_and_never_applied(graph: Graph, ros: RosC
         'robot': 'elbow', 'patient': 'none', 'initial_position': [1.0],
         'lockstep_timeout': 2.0})
     by_tick = _states_until(ros, answer.states, 130)
+    # Lock-step is deterministic: the simulator core fed the same commands (the bad ones
+    # rejected) gives the effort the node must have applied on every tick.
+    core = Simulator('elbow', SimConfig(initial_position=(1.0,)))
+    expected = {}
+    for k in range(130):
+        core.submit_command(k + 5 if k == 100 else k, ['shoulder'] if k == 20 else ['elbow'],
+                            [-0.9, -0.9] if k == 40 else [math.nan] if k == 60 else
+                            [math.inf] if k == 80 else [-0.9] if k == 100 else [0.1])
+        expected[k + 1] = core.step()
     for i, tick in enumerate(sorted(bad), start=1):
         after = by_tick[tick + 1]
         assert after.commands_rejected == i, tick
         assert after.status & STATUS_REJECTED, tick
-        # safe damping -b q' (b = 0.5 * 1.2 / 4), never the bad 0.9 nor the old 0.1
+        # the safe stop (it holds the forearm against gravity and brakes its slow fall),
+        # never the bad -0.9 nor the old 0.1
+        assert after.effort[0] == pytest.approx(float(expected[tick + 1].effort[0]),
+                                                abs=1e-9), tick
         assert after.effort[0] * after.velocity[0] <= 0.0, tick
-        assert abs(after.effort[0]) <= 0.15 * abs(after.velocity[0]) * 1.2 + 1e-3, tick
+        assert after.effort[0] >= 0.225 * math.sin(after.position[0]) - 1e-3, tick
+        assert abs(after.effort[0] - 0.1) > 1e-3
         assert not by_tick[tick + 2].status & STATUS_REJECTED     # next good one accepted
         assert by_tick[tick + 2].effort[0] == pytest.approx(0.1)
     assert by_tick[130].commands_rejected == len(bad)
@@ -134,7 +149,10 @@ def test_realtime_watchdog_trips_in_wall_time(graph: Graph, ros: RosClient) -> N
     # the sim accepted the last command at or after that state's stamp: never earlier than
     # the configured 50 ms (one tick of slack), later only by the answer's latency (load)
     assert 0.05 - 0.002 <= dt <= 0.05 + 0.1
-    assert abs(trip.effort[0]) < 0.3
+    # the safe stop, not the held 0.3: beyond holding the forearm's weight it only brakes
+    gravity = 0.225 * math.sin(trip.position[0])
+    assert abs(trip.effort[0] - 0.3) > 1e-3
+    assert (trip.effort[0] - gravity) * trip.velocity[0] <= 1e-3 * abs(trip.velocity[0])
 
 
 def test_estop_from_supervisor_forces_safe_torque(graph: Graph, ros: RosClient) -> None:
@@ -148,8 +166,20 @@ def test_estop_from_supervisor_forces_safe_torque(graph: Graph, ros: RosClient) 
     ros.spin_until(lambda: any(s.status & STATUS_ESTOP for s in answer.states),
                    timeouts.MESSAGE, 'STATUS_ESTOP')
     first = next(s for s in answer.states if s.status & STATUS_ESTOP)
-    _states_until(ros, answer.states, first.tick + 5)
-    assert all(abs(s.effort[0]) < 0.1 for s in answer.states if s.tick > first.tick)
+    by_tick = _states_until(ros, answer.states, first.tick + 1000)
+    stop = [by_tick[t] for t in range(first.tick, first.tick + 1001)]
+    assert all(s.status & STATUS_ESTOP for s in stop)
+    # the stop, not the commanded 0.8: it brakes the rising forearm (never pushing it up
+    # more than its weight), brings it to rest and holds it there against gravity
+    speed = np.abs([s.velocity[0] for s in stop])
+    rest = int(np.flatnonzero(speed < 0.01)[0])
+    assert rest < 300                                             # 0.3 s
+    assert all(-1.2 <= s.effort[0] <= 0.225 * math.sin(s.position[0]) + 1e-3
+               for s in stop[:rest] if s.velocity[0] > 0.0)
+    q_rest = stop[rest].position[0]
+    assert all(abs(s.position[0] - q_rest) < 1e-3 for s in stop[rest:])
+    assert stop[-1].effort[0] == pytest.approx(0.225 * math.sin(stop[-1].position[0]),
+                                               abs=1e-3)
     sup.publish(SessionState(state=SessionState.STATE_RUNNING))
     ros.spin_until(lambda: answer.states[-1].effort[0] == pytest.approx(0.8),
                    timeouts.MESSAGE, 'effort restored after e-stop release')

@@ -13,7 +13,6 @@ condition and ends with a named timeout from :mod:`tests.support.timeouts`.
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -23,10 +22,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rehab_bringup.process import DomainLease, die_with_parent
+
 from . import timeouts
 
-LOCK_DIR = Path('/tmp/rehab-ros-domains')
-DOMAIN_RANGE = range(1, 101)  # valid Linux domain ids with the default port mapping
+__all__ = ['DomainLease', 'Graph', 'NodeProcess', 'RosClient', 'format_params', 'ros_env']
+
 VENV_BIN = Path(__file__).resolve().parents[2] / '.venv' / 'bin'
 
 
@@ -44,31 +45,6 @@ def ros_env(domain_id: int, extra: Mapping[str, str] | None = None) -> dict[str,
     if extra:
         env.update(extra)
     return env
-
-
-class DomainLease:
-    """Hold an exclusive ``ROS_DOMAIN_ID`` for the lifetime of the object."""
-
-    def __init__(self) -> None:
-        LOCK_DIR.mkdir(parents=True, exist_ok=True)
-        start = os.getpid() % len(DOMAIN_RANGE)
-        ids = list(DOMAIN_RANGE)
-        for offset in range(len(ids)):
-            candidate = ids[(start + offset) % len(ids)]
-            fh = open(LOCK_DIR / f'{candidate}.lock', 'w')
-            try:
-                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                fh.close()
-                continue
-            self.domain_id = candidate
-            self._fh = fh
-            return
-        raise RuntimeError('no free ROS domain id in 1..100 (too many concurrent test runs)')
-
-    def release(self) -> None:
-        fcntl.flock(self._fh, fcntl.LOCK_UN)
-        self._fh.close()
 
 
 def format_params(params: Mapping[str, Any]) -> list[str]:
@@ -167,8 +143,10 @@ class Graph:
         label = name or Path(executable).name
         log_path = self.log_dir / f'{label}-{len(self.processes)}.log'
         log_file = open(log_path, 'wb')
+        # SIGTERM when the test process dies, however (a killed pytest left nodes behind).
         popen = subprocess.Popen(cmd, stdout=log_file, stderr=subprocess.STDOUT,
-                                 env=ros_env(self.domain_id, env), start_new_session=True)
+                                 env=ros_env(self.domain_id, env), start_new_session=True,
+                                 preexec_fn=die_with_parent)
         log_file.close()
         proc = NodeProcess(label, popen, log_path)
         self.processes.append(proc)

@@ -10,9 +10,8 @@ this, waits for the end, collects the metrics and writes the session folder).
 from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
-from launch_ros.actions import Node
 
-from rehab_bringup.launch_description import session_parameters
+from rehab_bringup.launch_description import launch_nodes, protocol_nodes
 
 
 def _nodes(context, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003 - launch's signature
@@ -20,22 +19,8 @@ def _nodes(context, *args, **kwargs):  # noqa: ANN001, ANN002, ANN003 - launch's
     trial = int(LaunchConfiguration('trial').perform(context))
     short = LaunchConfiguration('short').perform(context).lower() in ('1', 'true', 'yes')
     bag_dir = LaunchConfiguration('bag_dir').perform(context)
-    params = session_parameters(protocol, short=short, trial=trial, bag_dir=bag_dir)
-    ns = LaunchConfiguration('namespace')
-    return [
-        Node(package='rehab_metrics', executable='recorder_node', name='recorder',
-             namespace=ns, parameters=[params['recorder']], output='screen'),
-        Node(package='rehab_sim', executable='sim_node', name='sim',
-             namespace=ns, parameters=[params['sim']], output='screen'),
-        Node(package='rehab_control', executable='supervisor_node', name='supervisor',
-             namespace=ns, parameters=[params['supervisor']], output='screen'),
-        Node(package='rehab_control', executable='trajectory_node', name='trajectory',
-             namespace=ns, parameters=[params['trajectory']], output='screen'),
-        Node(package='rehab_control', executable='controller_node', name='controller',
-             namespace=ns, parameters=[params['controller']], output='screen'),
-        Node(package='rehab_metrics', executable='metrics_node', name='metrics',
-             namespace=ns, parameters=[params['metrics']], output='screen'),
-    ]
+    return launch_nodes(protocol_nodes(protocol, short=short, trial=trial, bag_dir=bag_dir),
+                        LaunchConfiguration('namespace'))
 
 
 def generate_launch_description() -> LaunchDescription:

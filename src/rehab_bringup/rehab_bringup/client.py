@@ -24,14 +24,10 @@ class TrialWatch:
     sim_time: float = math.nan
     start_sim_time: float = math.nan
     last_clock_wall: float = 0.0
-    target_active_seen: bool = False
-    target_active: bool = False
-    progress: float = 0.0
     supervisor_state: int = -1
     supervisor_reason: str = ''
     assistance_count: int = 0
     states_seen: list[int] = field(default_factory=list)
-    robot_ticks: int = 0
     controller_parameters: dict[str, float] = field(default_factory=dict)
     end_reason: str = ''
 
@@ -45,12 +41,12 @@ class TrialWatch:
 class GraphClient:
     """An rclpy node in the runner process on the session's domain (and namespace)."""
 
-    def __init__(self, domain_id: int, namespace: str = '', *, watch_state: bool = False
-                 ) -> None:
-        """``watch_state`` subscribes the 1 kHz robot_state (needed without a /clock, i.e.
-        in real time); lock-step runs watch /clock only. Every metric, task-space tracking
-        included, comes from the metrics node's summary."""
-        self._watch_state = watch_state
+    def __init__(self, domain_id: int, namespace: str = '') -> None:
+        """The runner watches the supervisor's state only (10 Hz, stamped with the robot
+        time of the newest state): progress, stalls and the end. No 1 kHz topic is taken
+        here, in lock-step or real time (it cost the runner up to 40 % of a core in real
+        time); every metric, task-space tracking included, comes from the metrics node's
+        summary."""
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -81,34 +77,16 @@ class GraphClient:
 
     # -- subscriptions ---------------------------------------------------------------------
     def _subscribe(self) -> None:
-        from rosgraph_msgs.msg import Clock
-
-        from rehab_interfaces.msg import ControllerStatus, RobotState, SessionState, Target
+        from rehab_interfaces.msg import ControllerStatus, SessionState
         from rehab_sim import contract
 
         w = self.watch
 
-        def on_clock(msg: Any) -> None:
-            w.sim_time = msg.clock.sec + msg.clock.nanosec * 1e-9
-            w.last_clock_wall = time.monotonic()
-
-        def on_state(msg: Any) -> None:
-            w.robot_ticks += 1
-            if not self._has_clock:
-                w.sim_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-                w.last_clock_wall = time.monotonic()
-
-        def on_target(msg: Any) -> None:
-            w.target_active = bool(msg.active)
-            if msg.active:
-                w.target_active_seen = True
-            w.progress = float(msg.progress)
-
         def on_sup(msg: Any) -> None:
             stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            if stamp > 0.0 and not self._watch_state:
+            if stamp > 0.0:
                 # The supervisor stamps its state with the robot clock (10 Hz): enough for
-                # progress and stall detection without taking the 1 kHz /clock here.
+                # progress and stall detection without taking a 1 kHz topic here.
                 w.sim_time = stamp
                 w.last_clock_wall = time.monotonic()
             w.supervisor_state = int(msg.state)
@@ -123,25 +101,14 @@ class GraphClient:
             for n, v in zip(msg.parameter_name, msg.parameter_value, strict=False):
                 w.controller_parameters[str(n).replace('[', '.').replace(']', '')] = float(v)
 
-        self._has_clock = True
         self._subs = [
             self.node.create_subscription(ControllerStatus, contract.CONTROLLER_STATUS,
                                           on_status, contract.status_qos()),
             self.node.create_subscription(SessionState, contract.SUPERVISOR_STATE, on_sup,
                                           contract.latched_qos()),
         ]
-        if self._watch_state:
-            self._subs += [
-                self.node.create_subscription(Clock, contract.CLOCK, on_clock,
-                                              contract.clock_qos()),
-                self.node.create_subscription(RobotState, contract.ROBOT_STATE, on_state,
-                                              contract.control_qos(depth=100)),
-                self.node.create_subscription(Target, contract.TARGET, on_target,
-                                              contract.control_qos(depth=100)),
-            ]
 
-    def reset_watch(self, use_clock: bool) -> None:
-        self._has_clock = use_clock
+    def reset_watch(self) -> None:
         self.watch.__init__()  # type: ignore[misc]
 
     # -- spinning --------------------------------------------------------------------------

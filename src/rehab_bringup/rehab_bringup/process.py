@@ -29,7 +29,8 @@ import yaml
 
 from rehab_bringup.core.graph import NodeSpec
 
-__all__ = ['DomainLease', 'NodeProcess', 'ProcessGroup', 'find_executable', 'node_env']
+__all__ = ['DomainLease', 'NodeProcess', 'ProcessGroup', 'die_with_parent', 'find_executable',
+           'node_env']
 
 LOCK_DIR = Path('/tmp/rehab-ros-domains')
 DOMAIN_RANGE = range(1, 101)
@@ -108,7 +109,7 @@ def node_env(domain_id: int, session: str, extra: Mapping[str, str] | None = Non
     return env
 
 
-def _die_with_parent() -> None:
+def die_with_parent() -> None:
     """In the child before exec: SIGTERM when the runner dies, even by SIGKILL (Linux).
 
     A killed runner cannot stop its nodes itself; a lock-step graph left alone would step
@@ -116,8 +117,11 @@ def _die_with_parent() -> None:
     """
     if sys.platform.startswith('linux'):
         import ctypes
+        parent = os.getppid()
         pr_set_pdeathsig = 1
         ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, int(signal.SIGTERM), 0, 0, 0)
+        if os.getppid() != parent:   # the runner died between fork and prctl: no signal comes
+            os._exit(1)
 
 
 @dataclass
@@ -184,7 +188,7 @@ class ProcessGroup:
                                      env=node_env(self.domain_id, self.session, extra_env),
                                      cwd=str(self.log_dir),  # stray files (MUJOCO_LOG.TXT)
                                      start_new_session=True,
-                                     preexec_fn=_die_with_parent)
+                                     preexec_fn=die_with_parent)
         proc = NodeProcess(spec, popen, log_path, cmd)
         self.processes.append(proc)
         return proc

@@ -28,7 +28,7 @@ from typing import Any, TextIO
 import yaml
 
 from rehab_bringup.core import assertions
-from rehab_bringup.core.graph import NodeSpec, trial_graph
+from rehab_bringup.core.graph import DRIVERS, SHAPES, NodeSpec, default_shape, trial_graph
 from rehab_bringup.core.protocol import (
     MODE_NAMES,
     Protocol,
@@ -135,17 +135,22 @@ MAX_STARTS = 3
 class Runner:
     """Runs the trials of one protocol in one session folder."""
 
+    records: str | None = None   # records store URL (rehab_records, issue 19); None: off
+    carry = False   # start each controller from the subject's stored adaptation state
+
     def __init__(self, protocol: Protocol, session_dir: Path, *, domain_id: int,
                  namespace: str, lockstep: bool, progress: Progress,
                  abort: threading.Event | None = None,
                  results: list[dict[str, Any]] | None = None,
-                 fast_path: bool = False) -> None:
+                 shape: str | None = None, driver: str = 'sim') -> None:
         self.protocol = protocol
         self.dir = session_dir
         self.domain_id = domain_id
         self.namespace = namespace
         self.lockstep = lockstep
-        self.fast_path = fast_path
+        self.driver = driver
+        self.shape = ('nodes' if driver != 'sim' else
+                      default_shape(lockstep) if shape is None else shape)
         self.progress = progress
         self.session_id = session_dir.name
         self.client: Any = None
@@ -158,7 +163,7 @@ class Runner:
     def open(self) -> None:
         from rehab_bringup.client import GraphClient
 
-        self.client = GraphClient(self.domain_id, self.namespace, watch_state=not self.lockstep)
+        self.client = GraphClient(self.domain_id, self.namespace)
 
     def _reopen_client(self) -> None:
         if self.client is not None:
@@ -178,7 +183,9 @@ class Runner:
         return trial_graph(trial, lockstep=self.lockstep,
                            bag_dir=str(self.dir / 'bag' / trial.label),
                            session_id=self.session_id, protocol_id=self.protocol.id,
-                           robot_config=self.protocol.robot, fast_path=self.fast_path)
+                           robot_config=self.protocol.robot, shape=self.shape,
+                           driver=self.driver,
+                           can_channel=f'session-{self.domain_id}-{trial.index}')
 
     def run_all(self) -> None:
         for trial in self.protocol.trials:
@@ -222,6 +229,10 @@ class Runner:
             'bag': str(Path('bag') / trial.label), 'status': 'running', 'metrics': {},
         }
         specs = self.graph(trial)
+        # issue 19: the controller loads the subject's last adaptation state (state_file)
+        from rehab_records.runner import carry_adaptation
+        specs = carry_adaptation(specs, trial.subject, trial.label, self.dir, self.records,
+                                 self.progress.message, load=self.carry)
         self.pre_start_resets = []
         result['pre_start_resets'] = self.pre_start_resets
         try:
@@ -303,7 +314,7 @@ class Runner:
 
         c = self.client
         check = self._check_alive
-        c.reset_watch(use_clock=self.lockstep)
+        c.reset_watch()
         names = {name for s in specs for name in (s.nodes or [s.name])}
         started = False
         try:
@@ -436,8 +447,7 @@ class Runner:
                 last_sim = w.sim_time
                 last_move = now
             elapsed = w.elapsed
-            frac = max(elapsed / duration if duration > 0 else 0.0,
-                       w.progress if w.target_active_seen else 0.0)
+            frac = elapsed / duration if duration > 0 else 0.0
             self.progress.update(trial.index, total, f'{trial.condition} {trial.subject}',
                                  frac, elapsed, duration, now - t0)
             state = w.supervisor_state
@@ -450,9 +460,6 @@ class Runner:
             if state in (STATE_ESTOP, STATE_FAULT) and STATE_RUNNING in seen:
                 raise SessionError(f'supervisor went to {STATE_NAMES[state]}: '
                                    f'{w.supervisor_reason}')
-            if w.target_active_seen and not w.target_active and w.progress >= 0.999:
-                w.end_reason = 'target inactive, progress 1'
-                return
             if elapsed >= duration + settle:
                 w.end_reason = 'sim time reached the trial duration'
                 return
@@ -496,7 +503,9 @@ def write_config(path: Path, protocol: Protocol, args: argparse.Namespace, domai
         'short': protocol.short,
         'command': ' '.join(sys.argv),
         'options': {'realtime': bool(args.realtime),
-                    'fast_path': bool(getattr(args, 'fast_path', False)),
+                    'shape': getattr(args, 'shape', None) or default_shape(
+                        not getattr(args, 'realtime', False)),
+                    'driver': getattr(args, 'driver', 'sim'),
                     'domain_id': domain_id,
                     'namespace': args.namespace or '', 'subjects': args.subjects,
                     'patient': args.patient},
@@ -640,9 +649,18 @@ def build_parser() -> argparse.ArgumentParser:
                    'variant: fewer / shorter trials, same assertions')
     p.add_argument('--realtime', action='store_true', help='pace the simulator on the wall '
                    'clock (default: lock-step, deterministic and load independent)')
-    p.add_argument('--fast-path', action='store_true', help='run the controller inside the '
-                   "simulator's process and loop (rehab_control fastpath_node) instead of as "
-                   'its own node: no DDS round trip in the control loop')
+    p.add_argument('--shape', choices=SHAPES, default=None,
+                   help='how the nodes are grouped in processes: nodes (one process each), '
+                   "fastpath (controller inside the simulator's process), station (sim, "
+                   'trajectory, controller and supervisor in one process and loop; '
+                   'docs/realtime.md). Default: station')
+    p.add_argument('--fast-path', action='store_const', const='fastpath', dest='shape',
+                   help='the same as --shape fastpath')
+    p.add_argument('--driver', choices=DRIVERS, default='sim',
+                   help='what plays the robot: sim (MuJoCo, the default) or canopen-emulated '
+                   '(the CiA-402 CANopen driver with emulated drives on a local bus, the '
+                   'MuJoCo plant behind them: a dry run of the hardware path, shape nodes; '
+                   'docs/hardware.md)')
     p.add_argument('--subjects', type=int, metavar='N', help='number of virtual subjects '
                    '(overrides patient.subjects)')
     p.add_argument('--patient', metavar='PROFILE', help='virtual patient profile (overrides '
@@ -653,10 +671,26 @@ def build_parser() -> argparse.ArgumentParser:
                    'graph (default: a free one, file-locked)')
     p.add_argument('--namespace', metavar='NS', default='', help='ROS namespace of the '
                    'station, e.g. /station2 (topics and services are relative)')
-    p.add_argument('--jobs', type=int, metavar='N', default=DEFAULT_JOBS,
-                   help='trials run at once, each graph on its own ROS domain (default '
-                   f'{DEFAULT_JOBS}; --domain-id sets the first, the others are free ids)')
+    p.add_argument('--jobs', type=int, metavar='N', default=None,
+                   help='trials run at once, each graph on its own ROS domain (in-process: '
+                   'each in its own process) (default '
+                   f'{DEFAULT_JOBS} in lock-step, 1 in real time: a real-time trial is a '
+                   'robot and owns the cores; --domain-id sets the first, the others are '
+                   'free ids)')
     p.add_argument('--quiet', action='store_true', help='no progress bar')
+    p.add_argument('--records', metavar='URL', help='records store the session is written '
+                   'to and the adaptation state comes from: a file, sqlite:///PATH or '
+                   'postgresql://... (default <out>/records.sqlite; none: off; '
+                   'docs/records.md)')
+    p.add_argument('--carry-adaptation', action='store_true',
+                   help="start each trial's controller where the subject's last recorded "
+                   'session left its adaptation (a patient across therapy sessions). '
+                   'Default off: a protocol run starts from fresh models, so the same seed '
+                   'gives the same result whatever the store holds')
+    # issue 14: the in-process loop (rehab_bringup.inprocess), no DDS, no bag
+    p.add_argument('--in-process', action='store_true',
+                   help='run every trial in this process through one deterministic loop of '
+                   'the cores (no DDS, no bag): the same metrics, verdicts and report')
     return p
 
 
@@ -674,7 +708,8 @@ def list_lines() -> list[str]:
     return lines
 
 
-def plan_text(protocol: Protocol, lockstep: bool, fast_path: bool = False) -> str:
+def plan_text(protocol: Protocol, lockstep: bool, shape: str | None = None,
+              driver: str = 'sim') -> str:
     d = protocol.data
     out = [f'protocol  {protocol.id}{" (short)" if protocol.short else ""}: {protocol.title}',
            f'seed      {protocol.seed.get("document")} sec. {protocol.seed.get("section")}: '
@@ -700,7 +735,7 @@ def plan_text(protocol: Protocol, lockstep: bool, fast_path: bool = False) -> st
         out.append(f'graph of trial {protocol.trials[0].label}:')
         for n in trial_graph(protocol.trials[0], lockstep=lockstep, bag_dir='<session>/bag/'
                              + protocol.trials[0].label, robot_config=protocol.robot,
-                             protocol_id=protocol.id, fast_path=fast_path):
+                             protocol_id=protocol.id, shape=shape, driver=driver):
             if n.nodes:
                 out.append(f'  {n.package} {n.executable} --ros-args (nodes '
                            f'{", ".join(n.nodes)} in one process)')
@@ -731,6 +766,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 101:
         print('rehab-session: error: --domain-id must be in 0..101', file=sys.stderr)
         return 2
+    if args.driver != 'sim' and args.shape not in (None, 'nodes'):
+        print(f'rehab-session: error: --driver {args.driver} runs the driver as its own '
+              f'process: it takes --shape nodes, not --shape {args.shape}', file=sys.stderr)
+        return 2
+    if args.jobs is None:
+        args.jobs = DEFAULT_JOBS if not args.realtime else 1
     if args.jobs < 1:
         print('rehab-session: error: --jobs must be >= 1', file=sys.stderr)
         return 2
@@ -747,8 +788,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     lockstep = not args.realtime
     if args.dry_run:
-        print(plan_text(protocol, lockstep, args.fast_path))
+        print(plan_text(protocol, lockstep, args.shape, args.driver))
         return 0
+    if args.in_process:   # issue 14: rehab_bringup.inprocess
+        from rehab_bringup.inprocess import run_session
+        return run_session(protocol, args)
     return run(protocol, args, lockstep)
 
 
@@ -756,6 +800,9 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
     from rehab_bringup.process import DomainLease
 
     progress = Progress(enabled=not args.quiet)
+    # A session folder is about a person: owner-only, for every file the runner and its
+    # nodes (which inherit the mask) write - bags, logs, metrics, reports (issue 15).
+    os.umask(0o077)
     session_dir = Path(args.out).resolve() / f'{_utc_stamp()}-{protocol.id}'
     n = 1
     while session_dir.exists():
@@ -784,9 +831,13 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
     results: list[dict[str, Any]] = []
     runners = [Runner(protocol, session_dir, domain_id=ls.domain_id, namespace=ns,
                       lockstep=lockstep, progress=progress, abort=abort, results=results,
-                      fast_path=args.fast_path)
+                      shape=args.shape, driver=args.driver)
                for ls in leases]
     runner = runners[0]
+    from rehab_records.runner import record_session, store_url_from_option  # issue 19
+    for r in runners:
+        r.records = store_url_from_option(getattr(args, 'records', None), args.out)
+        r.carry = bool(getattr(args, 'carry_adaptation', False))
     write_config(session_dir / 'config.yaml', protocol, args, lease.domain_id,
                  runner.graph(protocol.trials[0]))
     domains = ', '.join(str(ls.domain_id) for ls in leases)
@@ -837,6 +888,7 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
         results.sort(key=lambda r: int(r['index']))
         verdicts, how = write_outputs(session_dir, protocol, results,
                                       time.monotonic() - t0, aborted)
+        record_session(session_dir, runner.records, progress.message)  # issue 19
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler)
         signal.signal(signal.SIGTERM, old_term)
@@ -848,7 +900,7 @@ def run(protocol: Protocol, args: argparse.Namespace, lockstep: bool) -> int:
                          f'{"  (" + v.detail + ")" if v.detail and not v.passed else ""}')
     progress.message(f'rehab-session: {len(results)} trial(s) in {wall:.1f} s, '
                      f'{sum(v.passed for v in verdicts)}/{len(verdicts)} verdicts pass; '
-                     f'report: {how}')
+                     f'report {session_dir / "report.html"} (by {how})')
     print(session_dir, flush=True)
     if aborted:
         return 130

@@ -22,7 +22,7 @@ __all__ = ['validate_node_params']
 # Plain (non-dataclass) parameters each node declares on its own.
 SUPERVISOR_PLAIN = ('mode', 'position_margin', 'velocity_factor', 'effort_factor',
                     'interaction_limit', 'stale_timeout', 'lockstep_stale_timeout',
-                    'require_controller', 'state_rate')
+                    'dead_confirm', 'require_controller', 'state_rate')
 METRICS_PLAIN = ('period',)
 CONTROLLER_PLAIN = ('state_file', 'status_rate', 'target_timeout', 'blocked_lead',
                     'blocked_lag')
@@ -32,7 +32,7 @@ def _schemas() -> dict[str, list[tuple[str, Any]]]:
     """role -> [(prefix, dataclass)] of what can be imported; missing nodes are skipped."""
     out: dict[str, list[tuple[str, Any]]] = {}
     try:
-        from rehab_control.nodes.trajectory_node import TrajectoryConfig
+        from rehab_control.core.player import TrajectoryConfig
         out['trajectory'] = [('', TrajectoryConfig)]
     except ImportError:
         pass
@@ -75,10 +75,15 @@ def _check(section: str, values: Mapping[str, Any], schemas: list[tuple[str, Any
     from rehab_sim.ros_util import build_config
 
     grouped: dict[str, dict[str, Any]] = {p: {} for p, _ in schemas}
+    fields_of = {p: {f.name for f in dataclasses.fields(cls)} for p, cls in schemas}
     for key, value in values.items():
         if key in plain:
             continue
-        prefix = max((p for p, _ in schemas if key.startswith(p)), key=len, default=None)
+        # The schema whose field this is (the metrics analyzer's own note_time_origin is not
+        # the note judge's time_origin), else the longest prefix, for the error below.
+        known = [p for p, _ in schemas if key.startswith(p) and key[len(p):] in fields_of[p]]
+        prefix = max(known or [p for p, _ in schemas if key.startswith(p)], key=len,
+                     default=None)
         if prefix is None:
             raise fail(f'{section}.{key}', 'unknown parameter')
         grouped[prefix][key[len(prefix):]] = value

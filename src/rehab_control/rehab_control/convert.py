@@ -8,13 +8,18 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
 
-from rehab_control.core.base import ControlInput, FloatArray
+from rehab_control.core.base import FloatArray
+from rehab_control.core.samples import (
+    RobotSample,
+    SampleError,
+    TargetSample,
+    control_input,
+)
 from rehab_interfaces.msg import (
     ControllerStatus,
     EffortCommand,
@@ -24,11 +29,16 @@ from rehab_interfaces.msg import (
     SessionState,
     Target,
 )
+from rehab_sim.fixed_cdr import FixedMessage
 
 __all__ = [
     'MessageError',
     'RobotSample',
+    'SampleError',
+    'CommandMessages',
+    'TargetMessages',
     'TargetSample',
+    'key_to_stamp',
     'control_input',
     'controller_status',
     'diagnostic_status',
@@ -44,7 +54,7 @@ __all__ = [
 ]
 
 
-class MessageError(ValueError):
+class MessageError(SampleError):
     """A received message is malformed (wrong names or lengths, non-finite values)."""
 
 
@@ -76,24 +86,6 @@ def _arr(values: Sequence[float], n: int, label: str, allow_empty: bool = False)
     return arr
 
 
-@dataclass(frozen=True)
-class RobotSample:
-    """One RobotState as arrays (SI units)."""
-
-    t: float
-    key: tuple[int, int]
-    tick: int
-    names: tuple[str, ...]
-    position: FloatArray
-    velocity: FloatArray
-    effort: FloatArray
-    interaction: FloatArray
-    task_names: tuple[str, ...]
-    task_position: FloatArray
-    task_velocity: FloatArray
-    status: int
-
-
 def robot_sample(msg: RobotState, names: Sequence[str] | None = None) -> RobotSample:
     """Validate a RobotState (against the expected joint ``names`` if given)."""
     got = tuple(msg.name)
@@ -121,23 +113,6 @@ def robot_sample(msg: RobotState, names: Sequence[str] | None = None) -> RobotSa
     )
 
 
-@dataclass(frozen=True)
-class TargetSample:
-    """One Target as arrays."""
-
-    t: float
-    key: tuple[int, int]
-    space: int
-    names: tuple[str, ...]
-    position: FloatArray
-    velocity: FloatArray
-    acceleration: FloatArray
-    active: bool
-    progress: float
-    segment: int
-    kind: str
-
-
 def target_sample(msg: Target) -> TargetSample:
     names = tuple(msg.name)
     n = len(names)
@@ -160,33 +135,6 @@ def target_sample(msg: Target) -> TargetSample:
     )
 
 
-def control_input(sample: RobotSample, target: TargetSample | None) -> ControlInput:
-    """Controller input for one tick; no target yet = hold the current position.
-
-    A task-space target is tracked in the robot's task coordinates (which must carry the
-    same names); a joint-space target in the joints.
-    """
-    if target is not None and target.space == Target.SPACE_TASK:
-        if target.names != sample.task_names:
-            raise MessageError(f'task-space target {list(target.names)} does not match the '
-                               f'robot task coordinates {list(sample.task_names)}')
-        pos, vel = sample.task_position, sample.task_velocity
-        # The interaction is reported per joint; the task-space controllers of this
-        # project take none (internal_model) or ignore a mismatch - pass zeros.
-        inter = np.zeros(pos.size)
-    else:
-        pos, vel, inter = sample.position, sample.velocity, sample.interaction
-        if target is not None and target.names != sample.names:
-            raise MessageError(f'target joints {list(target.names)} do not match the robot '
-                               f'joints {list(sample.names)}')
-    if target is None:
-        tp, tv, ta = pos.copy(), np.zeros(pos.size), np.zeros(pos.size)
-    else:
-        tp, tv, ta = target.position, target.velocity, target.acceleration
-    return ControlInput(t=sample.t, position=pos, velocity=vel, interaction=inter,
-                        target_position=tp, target_velocity=tv, target_acceleration=ta)
-
-
 def effort_command(state_msg: RobotState, names: Sequence[str], effort: FloatArray,
                    controller: str, state: int, mode: int) -> EffortCommand:
     """The command answering ``state_msg`` (same header stamp and tick)."""
@@ -200,6 +148,70 @@ def effort_command(state_msg: RobotState, names: Sequence[str], effort: FloatArr
     cmd.state = int(state)
     cmd.mode = int(mode)
     return cmd
+
+
+class CommandMessages:
+    """The EffortCommand of one controller, written into a fixed CDR layout per tick
+    (:mod:`rehab_sim.fixed_cdr`: the bytes rclpy would write, at a fraction of the cost).
+    The layout is re-planned when the frame id changes."""
+
+    def __init__(self, names: Sequence[str], controller: str) -> None:
+        self.names = list(names)
+        self.controller = controller
+        self._fixed: FixedMessage | None = None
+        self._frame_id = ''
+
+    def data(self, key: tuple[int, int], frame_id: str, tick: int, effort: FloatArray,
+             state: int, mode: int) -> bytes:
+        """The command answering the state stamped ``key`` (sec, nanosec), tick ``tick``."""
+        fixed = self._fixed
+        if fixed is None or frame_id != self._frame_id:
+            proto = EffortCommand()
+            proto.header.frame_id = frame_id
+            proto.name = self.names
+            proto.effort = [0.0] * len(self.names)
+            proto.controller = self.controller
+            fixed = self._fixed = FixedMessage(proto)
+            self._frame_id = frame_id
+        fixed.set('header.stamp.sec', key[0])
+        fixed.set('header.stamp.nanosec', key[1])
+        fixed.set('tick', tick)
+        fixed.set('effort', effort)
+        fixed.set('state', state)
+        fixed.set('mode', mode)
+        return fixed.data()
+
+
+class TargetMessages:
+    """The Target of one trajectory, written into a fixed CDR layout per tick (the layout
+    of its names, kind and trial; see :class:`CommandMessages`)."""
+
+    def __init__(self, space: int, names: Sequence[str], trial: int, kind: str) -> None:
+        proto = Target()
+        proto.space = int(space)
+        proto.name = list(names)
+        zeros = [0.0] * len(proto.name)
+        proto.position, proto.velocity, proto.acceleration = zeros, zeros, zeros
+        proto.trial = int(trial)
+        proto.kind = kind
+        self._fixed = FixedMessage(proto)
+
+    def data(self, key: tuple[int, int], pos: FloatArray, vel: FloatArray, acc: FloatArray,
+             active: bool, progress: float, segment: int) -> bytes:
+        fixed = self._fixed
+        fixed.set('header.stamp.sec', key[0])
+        fixed.set('header.stamp.nanosec', key[1])
+        fixed.set('position', pos)
+        fixed.set('velocity', vel)
+        fixed.set('acceleration', acc)
+        fixed.set('active', bool(active))
+        fixed.set('progress', min(max(float(progress), 0.0), 1.0))
+        fixed.set('segment', int(segment))
+        return fixed.data()
+
+
+def key_to_stamp(key: tuple[int, int]) -> Time:
+    return Time(sec=int(key[0]), nanosec=int(key[1]))
 
 
 def controller_status(stamp: Time, tick: int, controller: str, state: int, mode: int,

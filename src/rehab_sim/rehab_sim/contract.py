@@ -143,3 +143,20 @@ WATCHDOG_TIMEOUT_S = 0.05
 
 #: Default lock-step wait for the command answering a tick, s (then STATUS_LOCKSTEP_MISS).
 LOCKSTEP_TIMEOUT_S = 0.5
+
+#: Observers of the per-tick stream report how far they got (ObserverProgress); in lock-step
+#: the driver waits while it is more than OBSERVER_WINDOW_S of robot time ahead of the
+#: slowest one, so no observer's queue (1000 messages deep) ever overflows.
+OBSERVER_PROGRESS = 'observer_progress'
+#: Robot time between two progress reports of an observer, s.
+OBSERVER_REPORT_S = 0.05
+#: How far (robot time) a lock-step driver may run ahead of the slowest observer, s.
+OBSERVER_WINDOW_S = 0.25
+#: Wall time after which a silent observer is no longer waited for, s (it counts again
+#: with its next report).
+OBSERVER_TIMEOUT_S = 2.0
+
+
+def progress_qos() -> QoSProfile:
+    """QoS of observer_progress: reliable, a short history, volatile."""
+    return status_qos(10)

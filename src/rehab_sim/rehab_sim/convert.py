@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
@@ -17,6 +18,7 @@ from rehab_interfaces.msg import Disturbance, EffortCommand, RobotState, Target
 from rehab_sim.core.robots import RobotSpec
 from rehab_sim.core.sim import SimState
 from rehab_sim.errors import MessageError
+from rehab_sim.fixed_cdr import FixedMessage
 
 __all__ = [
     'WRENCH_FIELDS',
@@ -176,6 +178,37 @@ class StateMessages:
         self.wrench = WrenchStamped()
         self.wrench.header.frame_id = f'{robot.name}_sensor'
         self._fields = [tuple(p.split('.')) for p in WRENCH_FIELDS.get(robot.name, ())]
+        self._fixed: FixedMessage | None = None
+        self._floats = np.zeros(0, dtype=np.intp)
+
+    #: RobotState fields written from the SimState field of the same name each tick.
+    ARRAYS = ('position', 'velocity', 'effort', 'interaction', 'motor_current',
+              'sensor_value', 'task_position', 'task_velocity', 'patient_effort',
+              'disturbance')
+    COUNTS = ('status', 'commands_rejected', 'watchdog_trips', 'deadline_misses')
+
+    def state_bytes(self, state: SimState, stamp_ns: int) -> bytes:
+        """RobotState of tick ``state`` stamped ``stamp_ns`` (ns), serialized: the numbers
+        are written into a fixed CDR layout (:mod:`rehab_sim.fixed_cdr`) instead of a
+        message object. A shape the layout does not have (an array of another length)
+        re-plans it from a filled message."""
+        fixed = self._fixed
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        try:
+            if fixed is None:
+                raise ValueError('no layout yet')
+            fixed.set('header.stamp.sec', sec)
+            fixed.set('header.stamp.nanosec', nsec)
+            fixed.set('tick', state.tick)
+            fixed.set_floats(self._floats, np.concatenate(
+                [getattr(state, name) for name in self.ARRAYS]))
+            for name in self.COUNTS:
+                fixed.set(name, getattr(state, name))
+        except ValueError:
+            self.fill(state, Time(sec=sec, nanosec=nsec))
+            fixed = self._fixed = FixedMessage(self.state)
+            self._floats = fixed.float_positions(self.ARRAYS)
+        return fixed.data()
 
     def fill(self, state: SimState, stamp: Time) -> None:
         """Write tick ``state`` with ``stamp`` into the three messages."""

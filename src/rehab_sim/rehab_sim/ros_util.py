@@ -21,8 +21,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import signal
 import sys
+import threading
+import time
 import typing
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any, TypeVar
@@ -253,6 +256,75 @@ def _request_stop(signum: int, frame: object) -> None:
     _StopRequest.signum = signum
 
 
+#: s a node may take to stop once asked (a signal) or orphaned (its runner died), before
+#: its process is ended without the clean shutdown (a bag closed by then, or left with its
+#: chunks readable; the driver's own watchdog has made the robot safe long before).
+SHUTDOWN_DEADLINE_S = 20.0
+
+
+class _ShutdownGuard:
+    started = False
+    lock = threading.Lock()
+    #: The parent as this module was imported, before any signal handler was installed: a
+    #: parent that dies before then kills the node with the default SIGTERM action, and one
+    #: that dies later changes os.getppid() away from this value (the guard's test).
+    parent_at_import = os.getppid()
+
+
+def _parent_death_signal() -> int:
+    """The parent-death signal this process was started with (Linux prctl; 0 = none)."""
+    if not sys.platform.startswith('linux'):
+        return 0
+    import ctypes
+    value = ctypes.c_int(0)
+    pr_get_pdeathsig = 2
+    if ctypes.CDLL(None, use_errno=True).prctl(pr_get_pdeathsig, ctypes.byref(value),
+                                                0, 0, 0) != 0:
+        return 0
+    return int(value.value)
+
+
+def _guard_loop(parent: int | None, deadline: float, poll: float) -> None:
+    since: float | None = None
+    while True:
+        orphaned = parent is not None and os.getppid() != parent
+        asked = _StopRequest.signum is not None or orphaned
+        if asked and since is None:
+            since = time.monotonic()
+            # A kernel backstop for a process whose threads cannot run Python any more (the
+            # GIL held in a stuck C call): SIGALRM's default action ends it (no node installs
+            # a handler for it).
+            signal.alarm(int(math.ceil(deadline)) + 10)
+        if since is not None and time.monotonic() - since > deadline:
+            why = 'its runner died' if orphaned else f'signal {_StopRequest.signum}'
+            os.write(2, f'shutdown guard: still running {deadline:.0f} s after the stop '
+                        f'({why}); exiting now\n'.encode())
+            os._exit(1)
+        time.sleep(poll)
+
+
+def guard_shutdown(deadline: float = SHUTDOWN_DEADLINE_S, poll: float = 0.5) -> None:
+    """Make sure this node process ends: a daemon thread that, once a stop was asked for
+    (SIGINT/SIGTERM through :func:`install_stop_handlers`, or :func:`note_stop_request`) or,
+    for a node its starter asked to die with it (a parent-death signal, as the session
+    runner and the test harness set), the parent process is gone, gives the clean shutdown
+    ``deadline`` s and then ends the process. A node stuck in a callback or in DDS teardown
+    would otherwise outlive its session (and a lock-step graph step on for ever). A node
+    started by hand or by systemd is never ended for its parent's sake. Idempotent."""
+    with _ShutdownGuard.lock:
+        if _ShutdownGuard.started:
+            return
+        _ShutdownGuard.started = True
+    parent = _ShutdownGuard.parent_at_import if _parent_death_signal() else None
+    threading.Thread(target=_guard_loop, args=(parent, float(deadline), float(poll)),
+                     name='shutdown-guard', daemon=True).start()
+
+
+def note_stop_request(signum: int) -> None:
+    """Record a stop asked for by a node's own signal handler (for :func:`guard_shutdown`)."""
+    _StopRequest.signum = signum
+
+
 def stop_requested() -> bool:
     """True once SIGINT or SIGTERM arrived; custom node loops poll it."""
     return _StopRequest.signum is not None
@@ -262,6 +334,7 @@ def install_stop_handlers() -> None:
     """SIGINT and SIGTERM request a clean stop instead of raising inside a callback."""
     signal.signal(signal.SIGINT, _request_stop)
     signal.signal(signal.SIGTERM, _request_stop)
+    guard_shutdown()
 
 
 def spin(executor: Any) -> None:
@@ -293,6 +366,7 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    guard_shutdown()   # from the start: a runner that dies while the node builds counts too
     # rclpy's own handler would shut the context down on SIGINT before on_shutdown runs.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node: Node | None = None
@@ -322,3 +396,33 @@ def run_node(factory: Callable[[], Node], args: list[str] | None = None,
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class ProgressReporter:
+    """An observer's side of lock-step flow control (rehab_sim.core.lockstep): call
+    :meth:`processed` with the stamp of every robot_state handled; a report goes out on
+    ``observer_progress`` every ``contract.OBSERVER_REPORT_S`` of robot time (and at once
+    when the clock goes back, after a sim reset)."""
+
+    def __init__(self, node: Node) -> None:
+        from rehab_interfaces.msg import ObserverProgress
+        from rehab_sim import contract
+
+        self._pub = node.create_publisher(ObserverProgress, contract.OBSERVER_PROGRESS,
+                                          contract.progress_qos())
+        self._msg = ObserverProgress()
+        self._msg.node = node.get_fully_qualified_name()
+        self._interval = int(round(contract.OBSERVER_REPORT_S * 1e9))
+        self._last: int | None = None
+        self.count = 0
+
+    def processed(self, stamp_ns: int) -> None:
+        self.count += 1
+        last = self._last
+        if last is not None and 0 <= stamp_ns - last < self._interval:
+            return
+        self._last = stamp_ns
+        msg = self._msg
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        msg.processed = self.count
+        self._pub.publish(msg)

@@ -10,13 +10,14 @@ checked against the same lists by a test.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from rehab_bringup.core.protocol import MODE_NAMES, RobotConfig, TrialPlan
 
-__all__ = ['NODE_ROLES', 'NodeSpec', 'flatten_params', 'robot_graph', 'trial_graph']
+__all__ = ['NODE_ROLES', 'SHAPES', 'NodeSpec', 'default_shape', 'flatten_params',
+           'node_parameters', 'robot_graph', 'trial_graph']
 
 #: role -> (package, executable, default node name); the start order of a session.
 NODE_ROLES: dict[str, tuple[str, str, str]] = {
@@ -30,10 +31,59 @@ NODE_ROLES: dict[str, tuple[str, str, str]] = {
 
 #: The in-process fast path: one process holding the ``sim`` and ``controller`` nodes.
 FASTPATH: tuple[str, str, str] = ('rehab_control', 'fastpath_node', 'fastpath')
+#: The station process: ``sim``, ``trajectory``, ``controller`` and ``supervisor`` in one
+#: process and one loop (docs/realtime.md).
+STATION: tuple[str, str, str] = ('rehab_control', 'station_node', 'station')
+
+#: Graph shapes: every node its own process, the fast path, the station process.
+SHAPES = ('nodes', 'fastpath', 'station')
+
+
+#: Drivers a session can run: the MuJoCo simulator, or the CiA-402 CANopen driver with
+#: emulated drives behind it (a dry run of the hardware path, docs/hardware.md).
+DRIVERS = ('sim', 'canopen-emulated')
+#: sim_node parameters that emulated_drives takes as they are.
+EMULATOR_KEYS = ('robot', 'mode', 'lockstep_timeout', 'patient', 'patient_seed',
+                 'patient_subject', 'population_seed', 'patient_overrides',
+                 'patient_noise_clock', 'initial_position', 'force_noise', 'noise_seed')
+#: sim_node parameters that canopen_driver_node takes as they are.
+DRIVER_KEYS = ('robot', 'mode', 'lockstep_timeout', 'control_rate', 'watchdog_timeout',
+               'safe_damping_gain', 'soft_limit_margin', 'aux_rate', 'wait_for_controller',
+               'frame_id')
+
+
+def canopen_specs(sim: NodeSpec, channel: str, hardware: str = '') -> list[NodeSpec]:
+    """The two processes that play the ``sim`` role through the CANopen driver: the emulated
+    drives (with the MuJoCo plant and the virtual patient behind them) and the driver, on
+    the local bus ``channel``; ``hardware`` a hardware YAML ('' = the shipped one)."""
+    p = dict(sim.parameters)
+    emulator: dict[str, Any] = {k: v for k, v in p.items() if k in EMULATOR_KEYS}
+    driver: dict[str, Any] = {k: v for k, v in p.items() if k in DRIVER_KEYS}
+    emulator['can_channel'] = driver['can_channel'] = channel
+    if hardware:
+        emulator['hardware'] = driver['hardware'] = hardware
+    return [NodeSpec('sim', 'rehab_sim', 'emulated_drives', 'emulated_drives', emulator),
+            NodeSpec('driver', 'rehab_sim', 'canopen_driver_node', 'canopen_driver', driver)]
+
+
+def default_shape(lockstep: bool) -> str:
+    """The shape a session uses unless told otherwise: the station process, in both time
+    models (in real time the only shape whose loop holds 1 kHz on two cores; in lock-step
+    the fastest and deterministic to the tick, docs/realtime.md). ``lockstep`` is kept so
+    that a time model could choose otherwise."""
+    return 'station'
 
 #: Wall-time wait (s) of the simulator for each lock-step answer (controller: half of it
 #: for the target): generous, so a loaded machine slows a session down instead of changing it.
 LOCKSTEP_WAIT = 2.0
+
+#: SCHED_FIFO priority of the driver's loop thread in real time (where the OS allows it;
+#: refused -> normal scheduling and a warning). Below the kernel's threaded IRQs (50).
+RT_PRIORITY = 40
+
+#: Rate of joint_states and interaction_wrench in a session, Hz: for tools and viewers; every
+#: number of them is also in robot_state, which goes out every tick (docs/realtime.md).
+AUX_RATE = 100.0
 
 #: Topics a session records (relative names, so they follow the station namespace).
 RECORDED_TOPICS = ('robot_state', 'target', 'effort_command', 'supervisor/state',
@@ -103,13 +153,27 @@ def _common(lockstep: bool) -> dict[str, Any]:
 def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                 session_id: str = '', protocol_id: str = '',
                 robot_config: RobotConfig | None = None,
-                fast_path: bool = False) -> list[NodeSpec]:
+                shape: str | None = None, driver: str = 'sim',
+                can_channel: str = '') -> list[NodeSpec]:
     """Every node of one trial with its parameters, in start order.
 
     ``bag_dir`` empty leaves the recorder out (dry runs, tests of the graph alone).
-    ``fast_path`` puts the controller inside the simulator's process and loop (one
-    ``fastpath_node`` process in place of ``sim_node`` and ``controller_node``).
+    ``shape`` (default :func:`default_shape`): ``nodes`` starts one process per node;
+    ``fastpath`` puts the controller inside the simulator's process and loop (one
+    ``fastpath_node`` process in place of ``sim_node`` and ``controller_node``);
+    ``station`` one ``station_node`` process with sim, trajectory, controller and
+    supervisor in one loop, metrics and recorder beside it.
     """
+    if driver not in DRIVERS:
+        raise ValueError(f'driver {driver!r} unknown; valid: {", ".join(DRIVERS)}')
+    if driver != 'sim':
+        if shape not in (None, 'nodes'):
+            raise ValueError(f'driver {driver!r} runs in its own process: shape nodes, not '
+                             f'{shape!r}')
+        shape = 'nodes'
+    shape = default_shape(lockstep) if shape is None else shape
+    if shape not in SHAPES:
+        raise ValueError(f'graph shape {shape!r} unknown; valid: {", ".join(SHAPES)}')
     cfg = trial.config
     robot = str(cfg['robot'])
     base = _common(lockstep)
@@ -117,7 +181,8 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
     sim: dict[str, Any] = {'use_sim_time': False, 'robot': robot,
                            'patient': cfg['patient']['profile'],
                            'patient_seed': int(trial.patient_seed),
-                           'mode': 'lockstep' if lockstep else 'realtime'}
+                           'mode': 'lockstep' if lockstep else 'realtime',
+                           'aux_rate': AUX_RATE}
     if cfg['patient'].get('overrides'):
         # JSON is YAML: the sim parses the mapping with its YAML loader.
         sim['patient_overrides'] = json.dumps(dict(cfg['patient']['overrides']),
@@ -129,6 +194,9 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
         # Lock-step must stay deterministic on a loaded machine: wait long (wall time) for
         # each answer rather than stepping on with a held command or target.
         sim['lockstep_timeout'] = LOCKSTEP_WAIT
+    else:
+        # Real time: the loop thread preempts the rest of the machine (docs/realtime.md).
+        sim['rt_priority'] = RT_PRIORITY
     flatten_params('', cfg.get('sim') or {}, sim)
     traj: dict[str, Any] = {**base, 'robot': robot, 'kind': cfg['trajectory']['kind'],
                             'trial': int(trial.index)}
@@ -162,7 +230,14 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
                 'controller': cfg['controller']['name']}, sort_keys=True)}
         flatten_params('', cfg.get('recorder') or {}, rec)
         nodes.append(_spec('recorder', rec))
-    if fast_path:
+    if shape == 'station':
+        package, executable, name = STATION
+        nodes += [NodeSpec('station', package, executable, name, {},
+                           {'sim': _drop_empty(sim), 'trajectory': _drop_empty(traj),
+                            'controller': _drop_empty(ctrl),
+                            'supervisor': _drop_empty(sup)}),
+                  _spec('metrics', met)]
+    elif shape == 'fastpath':
         package, executable, name = FASTPATH
         nodes += [NodeSpec('fastpath', package, executable, name, {},
                            {'sim': _drop_empty(sim), 'controller': _drop_empty(ctrl)}),
@@ -170,8 +245,25 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
     else:
         nodes += [_spec('sim', sim), _spec('supervisor', sup), _spec('trajectory', traj),
                   _spec('controller', ctrl), _spec('metrics', met)]
+    if driver == 'canopen-emulated':
+        sim_spec = next(n for n in nodes if n.role == 'sim')
+        i = nodes.index(sim_spec)
+        nodes[i:i + 1] = canopen_specs(
+            sim_spec, can_channel or f'{protocol_id or "session"}-{trial.index}')
     return [NodeSpec(n.role, n.package, n.executable, n.name, _drop_empty(n.parameters),
                      n.nodes) for n in nodes]
+
+
+def node_parameters(specs: Sequence[NodeSpec]) -> dict[str, Mapping[str, Any]]:
+    """node name -> its parameters, whatever process holds it (the station process holds
+    several nodes; every other process one)."""
+    out: dict[str, Mapping[str, Any]] = {}
+    for spec in specs:
+        if spec.nodes:
+            out.update(spec.nodes)
+        else:
+            out[spec.name] = spec.parameters
+    return out
 
 
 def _drop_empty(params: Mapping[str, Any]) -> dict[str, Any]:
@@ -194,7 +286,7 @@ def robot_graph(robot: str, robots: Mapping[str, RobotConfig], *, lockstep: bool
         _spec('recorder', {**base, 'output': f'bags/{robot}', 'topics': list(RECORDED_TOPICS),
                            'robot': robot}),
         _spec('sim', {'use_sim_time': False, 'robot': robot, 'patient': patient, 'patient_seed': 0,
-                      'mode': 'lockstep' if lockstep else 'realtime'}),
+                      'mode': 'lockstep' if lockstep else 'realtime', 'aux_rate': AUX_RATE}),
         _spec('supervisor', {**base, 'robot': robot, 'position_margin': rc.limits_margin}),
         _spec('trajectory', {**base, 'robot': robot, 'kind': 'hold'}),
         _spec('controller', ctrl),

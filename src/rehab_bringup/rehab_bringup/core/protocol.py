@@ -23,6 +23,7 @@ from typing import Any
 from rehab_bringup.core import assertions
 from rehab_bringup.core.yamlsrc import Source, apply_overrides, get_path, load_yaml
 from rehab_bringup.errors import AssertionSyntaxError, ConfigError
+from rehab_sim.core.pseudonym import PseudonymError, check_pseudonym
 from rehab_sim.core.robots import robot_names
 
 __all__ = [
@@ -592,6 +593,11 @@ def _expand(src: Source, data: Mapping[str, Any], conditions: Sequence[Condition
         base_seed = int(cfg['patient']['seed'])
         for s in range(n_subjects):
             subject = f'{cfg["patient"]["profile"]}-s{s:02d}'
+            try:
+                check_pseudonym(subject)
+            except PseudonymError as exc:
+                raise src.error('patient.profile', f'the subject ids are built from the '
+                                f'profile name and must be pseudonyms: {exc}') from None
             for r in range(reps):
                 # One noise seed per subject and repetition (base + s + n r), shared across
                 # conditions: a paired design, the same person with the same noise.

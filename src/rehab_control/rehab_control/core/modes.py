@@ -232,7 +232,9 @@ class ModePolicy:
         self.action = action
         decay = 0.0
         if self.config.blend_time > 0.0:
-            decay = max(0.0, 1.0 - (t - self._offset_t0) / self.config.blend_time)
+            # Clamped: robot time that went back (a reset, a clock step) must never scale
+            # the held offset up (it gave the full effort limit in a zero-effort state).
+            decay = min(1.0, max(0.0, 1.0 - (t - self._offset_t0) / self.config.blend_time))
         total = raw + self._offset * decay
         if decay == 0.0:
             self._offset = np.zeros(self.n)

@@ -420,6 +420,14 @@ def check_limits(limits: LimitSpec, position: Sequence[float] | FloatArray,
     """Every limit violation as a readable reason (empty list = safe)."""
     pos = np.asarray(position, dtype=float)
     vel = np.asarray(velocity, dtype=float)
+    # The common case in one pass (called every tick): within every limit, all finite (a
+    # NaN fails every comparison, so it takes the detailed path below).
+    inside = (pos >= limits.lower) & (pos <= limits.upper) & (np.abs(vel) <= limits.velocity)
+    if effort is None or len(effort) == 0:
+        if inside.all():
+            return []
+    elif (inside & (np.abs(np.asarray(effort, dtype=float)) <= limits.effort)).all():
+        return []
     out = check_finite(position=pos, velocity=vel)
     if out:
         return out
@@ -444,6 +452,8 @@ def check_interaction(limits: LimitSpec, interaction: Sequence[float] | FloatArr
     if len(interaction) == 0:
         return []
     f = np.asarray(interaction, dtype=float)
+    if (np.abs(f) <= limits.interaction).all():
+        return []   # the common case (a NaN fails the comparison)
     if not np.all(np.isfinite(f)):
         return ['non-finite interaction']
     return [f'{name} interaction {f[j]:.4g} beyond +-{limits.interaction[j]:.4g}'

@@ -36,15 +36,10 @@ from std_srvs.srv import Trigger
 
 from rehab_control import convert
 from rehab_control.core.base import Controller
-from rehab_control.core.modes import (
-    ModeConfig,
-    ModePolicy,
-    action_for,
-    notify_applied,
-    prepare_resume,
-    select_reference,
-)
+from rehab_control.core.modes import ModeConfig, ModePolicy
 from rehab_control.core.registry import CONTROLLERS
+from rehab_control.core.runtime import BlockedNote, ControllerRuntime
+from rehab_control.core.samples import RobotSample, TargetSample
 from rehab_control.core.supervisor import Mode, State
 from rehab_control.errors import ConfigError
 from rehab_control.nodes.common import declare_value, load_robot, steady_clock
@@ -58,7 +53,6 @@ from rehab_interfaces.msg import (
     Target,
 )
 from rehab_sim import contract
-from rehab_sim.core.kinematics import task_effort_to_joints
 from rehab_sim.ros_util import LiveConfig, StartupError, declare_config, run_node
 
 STATE_FILE_VERSION = 1
@@ -67,7 +61,8 @@ STATE_FILE_VERSION = 1
 class ControllerNode(Node):
     """Thin shell: messages -> ControlInput -> mode policy + core controller -> command."""
 
-    def __init__(self, direct: bool = False, **node_kwargs: Any) -> None:
+    def __init__(self, direct: bool = False, local_supervisor: bool = False,
+                 **node_kwargs: Any) -> None:
         super().__init__('controller', **node_kwargs)
         self.direct = direct
         robot_name = str(declare_value(self, 'robot', 'elbow', 'robot model id'))
@@ -116,48 +111,51 @@ class ControllerNode(Node):
         except ValueError as exc:
             raise StartupError(f'modes: {exc}') from exc
         self._prismatic = prismatic
+        self.runtime = ControllerRuntime(
+            self.controller, name, self.policy, self.spec.name, self.limit.tolist(),
+            float(self.spec.control_rate), time.perf_counter, self.blocked_lead,
+            self.blocked_lag)
         self.gains = LiveConfig(self, self.cls.config_type, config, self._apply_gains, 'gains.')
         self.modes = LiveConfig(self, ModeConfig, mode_config, self._apply_modes, 'modes.')
         self.add_on_set_parameters_callback(self._refuse_frozen)
         self._load_state()
 
-        self.sup_state = State.IDLE
-        self.sup_mode = Mode.ACTIVE_ASSIST
-        self.fault = False
-        self.fault_reason = ''
         self.rejected = 0
-        self.blocked = False
-        self.notes: list[Any] = []
-        self.targets: OrderedDict[tuple[int, int], convert.TargetSample] = OrderedDict()
-        self.last_target: convert.TargetSample | None = None
-        self.pending: tuple[RobotState, convert.RobotSample] | None = None
-        self.last_t: float | None = None
-        self.last_msg: RobotState | None = None
+        self.targets: OrderedDict[tuple[int, int], TargetSample] = OrderedDict()
+        self.last_target: TargetSample | None = None
+        self.pending: RobotSample | None = None
+        self.last_answered: tuple[tuple[int, int], int] | None = None   # (stamp key, tick)
+        self.frame_id = ''
+        self.commands = convert.CommandMessages(self.names, name)
         self.last_status_t = -math.inf
         self.trajectory_present = False
-        self.compute_time = 0.0
 
         qos = contract.control_qos()
         self.cmd_pub = self.create_publisher(EffortCommand, contract.EFFORT_COMMAND, qos)
+        # 2 s of history at 50 Hz: a reliable KEEP_LAST writer drops what a busy reader has
+        # not acknowledged once its history is full (the metrics node lost 24 of 225 with 10).
         self.status_pub = self.create_publisher(ControllerStatus, contract.CONTROLLER_STATUS,
-                                                contract.status_qos())
-        self.last_command: EffortCommand | None = None
+                                                contract.status_qos(100))
         if not direct:
             # Newest state only: never a backlog of states too old to answer.
             self.create_subscription(RobotState, contract.ROBOT_STATE, self._on_state,
                                      contract.latest_state_qos())
             self.create_subscription(Target, contract.TARGET, self.on_target, qos)
-        self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
-                                 contract.latched_qos())
+        if not local_supervisor:
+            # In the station process the hosted supervisor and trajectory hand over their
+            # state and notes directly; no other supervisor is obeyed there.
+            self.create_subscription(SessionState, contract.SUPERVISOR_STATE,
+                                     self.on_supervisor, contract.latched_qos())
+            self.create_subscription(NoteArray, contract.NOTES, self.on_notes,
+                                     contract.status_qos())
         self.create_subscription(NoteResult, contract.NOTE_RESULT, self._on_note_result,
-                                 contract.status_qos())
-        self.create_subscription(NoteArray, contract.NOTES, self._on_notes,
                                  contract.status_qos())
         self.create_service(Trigger, 'reset_adaptation', self._on_reset_adaptation)
         wall = steady_clock()
         self.wait_timer = self.create_timer(self.target_timeout, self._on_target_timeout,
                                             clock=wall, autostart=False)
-        self.create_timer(0.05, self._poll_graph, clock=wall)
+        if not direct:   # in-process the target comes with the state: no graph to watch
+            self.create_timer(0.05, self._poll_graph, clock=wall)
         self.get_logger().info(
             f'{name} on {robot_name} ({self.n} joints, {self.spec.control_rate:g} Hz'
             f'{", in-process" if direct else ""})')
@@ -188,6 +186,7 @@ class ControllerNode(Node):
         except (ConfigError, ValueError) as exc:
             self.get_logger().warning(f'adaptation state not carried to the new gains: {exc}')
         self.controller = new
+        self.runtime.controller = new
         self.policy.mark_discontinuity()
 
     def _apply_modes(self, config: ModeConfig) -> None:
@@ -240,7 +239,7 @@ class ControllerNode(Node):
 
     # -- inputs ---------------------------------------------------------------------------
 
-    def _on_supervisor(self, msg: SessionState) -> None:
+    def on_supervisor(self, msg: SessionState) -> None:
         try:
             state, mode = State(msg.state), Mode(msg.mode)
         except ValueError:
@@ -248,19 +247,18 @@ class ControllerNode(Node):
             self.get_logger().warning(f'supervisor/state with unknown state {msg.state} or '
                                       f'mode {msg.mode} rejected')
             return
-        if state is self.sup_state and mode is self.sup_mode:
+        rt = self.runtime
+        if state is rt.sup_state and mode is rt.sup_mode:
             return
-        previous = self.sup_state
-        self.sup_state, self.sup_mode = state, mode
-        if state is State.IDLE and self.fault:
-            self.fault = False
-            self.fault_reason = ''
+        previous = rt.sup_state
+        if rt.set_supervisor(state, mode):
             self.get_logger().info('controller fault cleared by the supervisor reset')
         if state is State.DONE and previous is not State.DONE:
             self.save_state()
 
-    def _on_notes(self, msg: NoteArray) -> None:
-        self.notes = list(msg.notes)
+    def on_notes(self, msg: NoteArray) -> None:
+        self.runtime.notes = [BlockedNote(float(n.time), float(n.hold), bool(n.blocked))
+                              for n in msg.notes]
 
     def _on_note_result(self, msg: NoteResult) -> None:
         try:
@@ -292,135 +290,81 @@ class ControllerNode(Node):
         while len(self.targets) > 64:
             self.targets.popitem(last=False)
         self.last_target = ts
-        if self.pending is not None and self.pending[1].key == ts.key:
-            self._answer(*self.pending, ts)
+        if self.pending is not None and self.pending.key == ts.key:
+            self._answer(self.pending, ts)
 
     def _on_target_timeout(self) -> None:
         if self.pending is not None:
-            self._answer(*self.pending, self.last_target)
+            self._answer(self.pending, self.last_target)
 
-    def _sample(self, msg: RobotState) -> convert.RobotSample | None:
+    def _sample(self, msg: RobotState) -> RobotSample | None:
         """The state as a core sample; a malformed one is answered with zero effort."""
         try:
-            return convert.robot_sample(msg, self.names)
+            sample = convert.robot_sample(msg, self.names)
         except convert.MessageError as exc:
             self.rejected += 1
             self.get_logger().warning(f'robot_state rejected: {exc}', throttle_duration_sec=1.0)
-            self._publish(msg, np.zeros(self.n))
-            self._status(msg, None, None, fault_reason=f'robot_state rejected: {exc}',
+            key, tick = convert.stamp_key(msg.header.stamp), int(msg.tick)
+            self._publish(key, tick, np.zeros(self.n))
+            self._status(key, tick, None, None, fault_reason=f'robot_state rejected: {exc}',
                          force=True)
             return None
+        self.frame_id = msg.header.frame_id
+        return sample
 
     def answer_direct(self, msg: RobotState) -> EffortCommand:
         """In-process: the command for ``msg`` now, with the target of its stamp if it is
         in, else the newest target (a driver in lock-step waits for it before asking)."""
         sample = self._sample(msg)
+        effort = np.zeros(self.n)
         if sample is not None:
             target = self.targets.get(sample.key)
-            self._answer(msg, sample, target if target is not None else self.last_target)
-        assert self.last_command is not None
-        return self.last_command
+            effort = self._answer(sample, target if target is not None else self.last_target)
+        return convert.effort_command(msg, self.names, effort, self.controller_name,
+                                      self.runtime.state, self.runtime.sup_mode)
 
     def _on_state(self, msg: RobotState) -> None:
         if self.pending is not None:  # the next tick came first: answer the old one now
-            self._answer(*self.pending, self.last_target)
+            self._answer(self.pending, self.last_target)
         sample = self._sample(msg)
         if sample is None:
             return
         target = self.targets.get(sample.key)
         if target is not None or not self.trajectory_present:
-            self._answer(msg, sample, target if target is not None else self.last_target)
+            self._answer(sample, target if target is not None else self.last_target)
         else:
-            self.pending = (msg, sample)
+            self.pending = sample
             self.wait_timer.reset()
 
     # -- one tick -------------------------------------------------------------------------
 
-    def _dt(self, t: float) -> float:
-        nominal = 1.0 / float(self.spec.control_rate)
-        if self.last_t is None:
-            return nominal
-        dt = t - self.last_t
-        return dt if 0.0 < dt <= 5.0 * nominal else nominal
-
-    def _blocked_active(self, t: float) -> bool:
-        return any(n.blocked and n.time - self.blocked_lead <= t <= n.time + n.hold
-                   + self.blocked_lag for n in self.notes)
-
-    def _answer(self, msg: RobotState, sample: convert.RobotSample,
-                target: convert.TargetSample | None) -> None:
+    def _answer(self, sample: RobotSample, target: TargetSample | None) -> np.ndarray:
+        """The command answering ``sample`` (published) and its effort."""
         self.pending = None
         self.wait_timer.cancel()
-        try:
-            inp = convert.control_input(sample, target)
-            task_space = target is not None and target.space == Target.SPACE_TASK
-        except convert.MessageError as exc:
+        res = self.runtime.step(sample, target)
+        if res.target_ignored:
             self.rejected += 1
-            self.get_logger().warning(f'target ignored: {exc}', throttle_duration_sec=1.0)
-            inp = convert.control_input(sample, None)
-            task_space = False
-        dt = self._dt(sample.t)
-        self.last_t = sample.t
-        blocked = self._blocked_active(sample.t)
-        if blocked != self.blocked:
-            self.blocked = blocked
-            self.controller.set_blocked(blocked)
-        state = State.FAULT if self.fault else self.sup_state
-        controller = self.controller
+            self.get_logger().warning(f'target ignored: {res.target_ignored}',
+                                      throttle_duration_sec=1.0)
+        if res.new_fault:
+            self.get_logger().error(f'controller fault, commanding zero effort: '
+                                    f'{res.new_fault}')
+        self._publish(sample.key, sample.tick, res.effort)
+        self._status(sample.key, sample.tick, res.inp, res.policy, force=res.policy is None)
+        return res.effort
 
-        def step() -> Any:
-            if not self.policy.controller_was_stepped:
-                prepare_resume(controller)
-            select_reference(controller, action_for(state, self.sup_mode))
-            t0 = time.perf_counter()
-            out = controller.step(inp, dt)
-            self.compute_time = time.perf_counter() - t0
-            return out
+    answer_sample = _answer   # in-process (the station process): sample, target
 
-        try:
-            result = self.policy.step(sample.t, state, self.sup_mode, inp, step)
-            out = result.controller_output
-            if out is not None:
-                values = [out.effort, out.assistance, out.reference,
-                          np.asarray(list(out.parameters.values()), dtype=float)]
-                if not all(np.all(np.isfinite(v)) for v in values) or (
-                        out.saturated and not np.all(np.isfinite(out.effort))):
-                    raise FloatingPointError('non-finite controller output or state')
-        except Exception as exc:  # noqa: BLE001 - any core failure means zero torque
-            self._set_fault(f'{self.controller_name} failed: {type(exc).__name__}: {exc}')
-            self.policy.step(sample.t, State.FAULT, self.sup_mode, inp, step)
-            self._publish(msg, np.zeros(self.n))
-            self._status(msg, inp, None, force=True)
-            return
-        if result.stepped:
-            notify_applied(controller, result.effort)
-        effort = result.effort
-        if task_space:
-            # The controller worked in task space: its effort is a force at the task point,
-            # applied through the joints as tau = J^T F.
-            effort = task_effort_to_joints(self.spec.name, sample.position,
-                                           sample.task_position, effort)
-        effort = np.clip(effort, -self.limit, self.limit)
-        self._publish(msg, effort)
-        self._status(msg, inp, result)
+    def _publish(self, key: tuple[int, int], tick: int, effort: np.ndarray) -> None:
+        rt = self.runtime
+        self.cmd_pub.publish(self.commands.data(key, self.frame_id, tick, effort,
+                                                int(rt.state), int(rt.sup_mode)))
+        self.last_answered = (key, tick)
 
-    def _set_fault(self, reason: str) -> None:
-        if not self.fault:
-            self.get_logger().error(f'controller fault, commanding zero effort: {reason}')
-        self.fault = True
-        self.fault_reason = reason
-
-    def _publish(self, msg: RobotState, effort: np.ndarray) -> None:
-        state = State.FAULT if self.fault else self.sup_state
-        command = convert.effort_command(msg, self.names, effort, self.controller_name, state,
-                                         self.sup_mode)
-        self.cmd_pub.publish(command)
-        self.last_command = command
-        self.last_msg = msg
-
-    def _status(self, msg: RobotState, inp: Any, result: Any, fault_reason: str = '',
-                force: bool = False) -> None:
-        t = convert.stamp_to_sec(msg.header.stamp)
+    def _status(self, key: tuple[int, int], tick: int, inp: Any, result: Any,
+                fault_reason: str = '', force: bool = False) -> None:
+        t = key[0] + 1e-9 * key[1]
         if not force and t - self.last_status_t < 1.0 / self.status_rate - 1e-9:
             return
         self.last_status_t = t
@@ -436,19 +380,20 @@ class ControllerNode(Node):
         params['rejected'] = float(self.rejected)
         names = list(self.names) if inp is None or n == self.n else [
             f'task{i}' for i in range(n)]
+        rt = self.runtime
         self.status_pub.publish(convert.controller_status(
-            msg.header.stamp, msg.tick, self.controller_name,
-            State.FAULT if self.fault else self.sup_state, self.sup_mode, names, error,
-            reference, assistance, params, bool(result.saturated) if result else False,
-            self.fault, self.fault_reason or fault_reason, self.compute_time))
+            convert.key_to_stamp(key), tick, self.controller_name, rt.state, rt.sup_mode, names,
+            error, reference, assistance, params, bool(result.saturated) if result else False,
+            rt.fault, rt.fault_reason or fault_reason, rt.compute_time))
 
     def shutdown(self) -> None:
         """One zero-effort command for the last tick seen, then save the adaptation."""
-        if self.last_msg is not None:
+        if self.last_answered is not None:
+            key, tick = self.last_answered
             try:
-                self.cmd_pub.publish(convert.effort_command(
-                    self.last_msg, self.names, np.zeros(self.n), self.controller_name,
-                    State.IDLE, self.sup_mode))
+                self.cmd_pub.publish(self.commands.data(
+                    key, self.frame_id, tick, np.zeros(self.n), int(State.IDLE),
+                    int(self.runtime.sup_mode)))
             except Exception as exc:  # noqa: BLE001 - context may already be gone
                 print(f'controller: zero-effort command on shutdown failed: {exc}',
                       file=sys.stderr)

@@ -1,7 +1,10 @@
 """supervisor_node: the hybrid high-level controller of seed 002 with the safety chain.
 
-Wraps :class:`rehab_control.core.supervisor.Supervisor`. Session logic runs on the robot
-clock (robot_state stamps); the watchdogs run on a monotonic wall clock:
+A thin shell around :class:`rehab_control.core.monitor.SessionMonitor` (the session logic:
+limit, interaction and driver-bit checks, the deviation check, the end of the exercise, the
+READY, start and reset rules, on the robot clock). The shell keeps what needs DDS: the
+liveliness and discovery of the control publishers, services, publishing. The watchdogs
+run on a monotonic wall clock:
 
 * robot_state / effort_command liveliness (contract.control_qos, 200 ms lease) and
   publisher counts: a publisher that was alive and lost its lease or left the graph, once
@@ -28,27 +31,25 @@ from __future__ import annotations
 import sys
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
 from rehab_control import convert
+from rehab_control.core.monitor import ACTIVE, SAFE, SessionInfo, SessionMonitor
 from rehab_control.core.supervisor import (
     Event,
     LimitSpec,
     Mode,
     State,
-    Supervisor,
     SupervisorConfig,
     Transition,
-    Watchdog,
-    check_interaction,
-    check_limits,
-    robot_at_rest,
 )
 from rehab_control.nodes.common import declare_value, load_robot, steady_clock
 from rehab_interfaces.msg import ControllerStatus, EffortCommand, RobotState, SessionState, Target
@@ -56,19 +57,72 @@ from rehab_interfaces.srv import SetMode, StartSession
 from rehab_sim import contract
 from rehab_sim.ros_util import StartupError, declare_config, run_node
 
-_SAFE = (State.ESTOP, State.FAULT)
-#: States with a session under way: staleness and lost nodes e-stop only here.
-_ACTIVE = (State.RUNNING, State.ASSISTING, State.PAUSED)
+_TOPICS = ('robot_state', 'effort_command')
 
 
 class SupervisorNode(Node):
-    """Thin shell: messages and wall-clock watchdogs -> supervisor events -> state out."""
+    """Thin shell: messages and wall-clock watchdogs -> session monitor -> state out."""
 
-    def __init__(self) -> None:
+    def __init__(self, direct: bool = False) -> None:
         super().__init__('supervisor')
+        self.direct = direct
+        self._listeners: list[Callable[[SessionState], None]] = []
         robot_name = str(declare_value(self, 'robot', 'elbow', 'robot model id'))
         self.spec = load_robot(robot_name)
         self.cfg = declare_config(self, SupervisorConfig)
+        mode = self._declare_plain()
+        self.lockstep = bool(self.get_parameter('use_sim_time').value)
+        timeout = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
+        self.monitor = SessionMonitor(self.cfg, mode, self.limits, timeout,
+                                      self.require_controller, self._log)
+        self.sup = self.monitor.sup
+        self.watchdog = self.monitor.watchdog
+        self.states: OrderedDict[tuple[int, int], convert.RobotSample] = OrderedDict()
+        self.targets: OrderedDict[tuple[int, int], convert.TargetSample] = OrderedDict()
+        self.last_state_key: tuple[int, int] | None = None
+        # Per control topic: alive_count of the last liveliness event, whether liveliness
+        # was ever asserted (a publisher never alive is "not yet alive", never "lost"),
+        # whether a publisher is in the graph, and a loss awaiting confirmation by the data.
+        self.alive: dict[str, int] = dict.fromkeys(_TOPICS, 0)
+        self.ever_alive: dict[str, bool] = dict.fromkeys(_TOPICS, False)
+        self.discovered: dict[str, bool] = dict.fromkeys(_TOPICS, False)
+        self.suspect: dict[str, str] = {}
+        self.last_publish_wall = 0.0
+        self.last_diag_wall = 0.0
+        self.init_wall: float | None = None   # monotonic time of the last 'not READY' log
+        self.last_estop_wall: float | None = None
+
+        qos = contract.monitor_qos(self.lockstep)
+        self.state_pub = self.create_publisher(SessionState, contract.SUPERVISOR_STATE,
+                                               contract.latched_qos())
+        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
+        if not direct:
+            self.create_subscription(
+                RobotState, contract.ROBOT_STATE, self._on_state, qos,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=lambda info: self._on_liveliness('robot_state', info)))
+            self.create_subscription(
+                EffortCommand, contract.EFFORT_COMMAND, self._on_command, qos,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=lambda info: self._on_liveliness('effort_command', info)))
+            self.create_subscription(Target, contract.TARGET, self._on_target, qos)
+            self.create_subscription(ControllerStatus, contract.CONTROLLER_STATUS,
+                                     self._on_status, contract.status_qos())
+        for name, cb in (('estop', self._srv_estop), ('reset', self._srv_reset),
+                         ('stop_session', self._srv_stop), ('pause', self._srv_pause),
+                         ('resume', self._srv_resume)):
+            self.create_service(Trigger, name, cb)
+        self.create_service(SetMode, 'set_mode', self._srv_set_mode)
+        self.create_service(StartSession, 'start_session', self._srv_start)
+        self.create_timer(0.02, self._on_wall_tick, clock=steady_clock())
+        self._publish_state()
+        self.get_logger().info(
+            f'supervising {robot_name} ({"lock-step" if self.lockstep else "real-time"}, '
+            f'stale after {timeout:.3f} s, epsilon {np.degrees(self.cfg.epsilon):.2f} deg '
+            f'every {self.cfg.check_period:g} s)')
+
+    def _declare_plain(self) -> Mode:
+        """The node's own parameters (limits margins, watchdogs); the initial mode."""
         mode = int(declare_value(self, 'mode', int(Mode.ACTIVE_ASSIST),
                                  'initial therapy mode (0 passive, 1 active-assist, 2 resistive)'))
         pos_margin = float(declare_value(self, 'position_margin', 0.05,
@@ -105,7 +159,6 @@ class SupervisorNode(Node):
         for key, (v, lo, hi) in checks.items():
             if not lo <= v <= hi:
                 raise StartupError(f'parameter {key!r} = {v} is outside {lo} .. {hi}')
-        self.lockstep = bool(self.get_parameter('use_sim_time').value)
         n = len(self.spec.joint_names)
         inter_limit = None if all(v == 0.0 for v in inter) else (
             inter if len(inter) in (1, n) else None)
@@ -114,78 +167,22 @@ class SupervisorNode(Node):
         self.limits = LimitSpec.from_robot(
             self.spec.joint_names, self.spec.lower, self.spec.upper, self.spec.velocity_limit,
             self.spec.effort_limit, pos_margin, vel_factor, eff_factor, inter_limit)
-        self.sup = Supervisor(self.cfg, mode_enum)
-        timeout = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
-        self.watchdog = Watchdog({'robot_state': timeout, 'effort_command': timeout})
-        self.session: dict[str, Any] = {'session_id': '', 'protocol': '', 'subject_id': '',
-                                        'trial': 0}
-        self.last_state: convert.RobotSample | None = None
-        self.last_state_msg_stamp: Any = None
-        self.states: OrderedDict[tuple[int, int], convert.RobotSample] = OrderedDict()
-        self.targets: OrderedDict[tuple[int, int], convert.TargetSample] = OrderedDict()
-        self.seen_active_target = False
-        topics = ('robot_state', 'effort_command')
-        # Per control topic: alive_count of the last liveliness event, whether liveliness
-        # was ever asserted (a publisher never alive is "not yet alive", never "lost"),
-        # whether a publisher is in the graph, and a loss awaiting confirmation by the data.
-        self.alive: dict[str, int] = dict.fromkeys(topics, 0)
-        self.ever_alive: dict[str, bool] = dict.fromkeys(topics, False)
-        self.discovered: dict[str, bool] = dict.fromkeys(topics, False)
-        self.suspect: dict[str, str] = {}
-        self.rejected = 0
-        self.last_publish_wall = 0.0
-        self.last_diag_wall = 0.0
-        self.init_wall: float | None = None   # monotonic time of the last 'not READY' log
-        self.last_estop_wall: float | None = None
-        # After a reset of our e-stop the driver keeps reporting STATUS_ESTOP until it has
-        # seen the new state (and states from before it saw our e-stop, without the bit,
-        # may still be in flight): that echo is not a new e-stop. It is ignored until this
-        # monotonic time, one staleness bound after the reset; a driver still e-stopped
-        # after it (its own e-stop, e.g. a hardware button) latches ESTOP again.
-        self.echo_until: float | None = None
-
-        qos = contract.monitor_qos(self.lockstep)
-        self.state_pub = self.create_publisher(SessionState, contract.SUPERVISOR_STATE,
-                                               contract.latched_qos())
-        self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
-        self.create_subscription(
-            RobotState, contract.ROBOT_STATE, self._on_state, qos,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=lambda info: self._on_liveliness('robot_state', info)))
-        self.create_subscription(
-            EffortCommand, contract.EFFORT_COMMAND, self._on_command, qos,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=lambda info: self._on_liveliness('effort_command', info)))
-        self.create_subscription(Target, contract.TARGET, self._on_target, qos)
-        self.create_subscription(ControllerStatus, contract.CONTROLLER_STATUS,
-                                 self._on_status, contract.status_qos())
-        for name, cb in (('estop', self._srv_estop), ('reset', self._srv_reset),
-                         ('stop_session', self._srv_stop), ('pause', self._srv_pause),
-                         ('resume', self._srv_resume)):
-            self.create_service(Trigger, name, cb)
-        self.create_service(SetMode, 'set_mode', self._srv_set_mode)
-        self.create_service(StartSession, 'start_session', self._srv_start)
-        self.create_timer(0.02, self._on_wall_tick, clock=steady_clock())
-        self._publish_state()
-        self.get_logger().info(
-            f'supervising {robot_name} ({"lock-step" if self.lockstep else "real-time"}, '
-            f'stale after {timeout:.3f} s, epsilon {np.degrees(self.cfg.epsilon):.2f} deg '
-            f'every {self.cfg.check_period:g} s)')
+        return mode_enum
 
     # -- helpers --------------------------------------------------------------------------
 
-    def _t(self) -> float:
-        return self.last_state.t if self.last_state is not None else 0.0
+    @property
+    def last_state(self) -> convert.RobotSample | None:
+        return self.monitor.last_state
 
-    def _event(self, event: Event, reason: str = '', mode: Mode | None = None) -> Transition:
-        tr = self.sup.handle(event, self._t(), reason, mode)
-        self._log(tr)
-        return tr
+    def _t(self) -> float:
+        return self.monitor.t
 
     def _log(self, tr: Transition) -> None:
+        """Every transition of the monitor: logged; an accepted one published at once."""
         if tr.accepted:
             text = f'{tr.source.name} -> {tr.target.name} on {tr.event.value}: {tr.reason}'
-            if tr.target in _SAFE:
+            if tr.target in SAFE:
                 self.last_estop_wall = time.monotonic()
                 self.get_logger().error(text)
             else:
@@ -194,25 +191,43 @@ class SupervisorNode(Node):
         else:
             self.get_logger().warning(f'refused in {tr.source.name}: {tr.reason}')
 
-    def _estop(self, reason: str) -> None:
-        if self.sup.state not in _SAFE:
-            self._event(Event.ESTOP, reason)
-
     def _publish_state(self, t_event: float | None = None) -> None:
         """Publish the state; a transition is stamped with the robot time it was judged at."""
         t = self._t() if t_event is None else t_event
-        stamp = self.last_state_msg_stamp
         if t_event is not None and self.last_state is not None:
             stamp = convert.sec_to_stamp(t_event)
-        elif stamp is None:
+        elif self.last_state_key is not None:
+            stamp = Time(sec=self.last_state_key[0], nanosec=self.last_state_key[1])
+        else:
             stamp = self.get_clock().now().to_msg()
-        s = self.sup
-        self.state_pub.publish(convert.session_state(
+        s, info = self.sup, self.monitor.session
+        msg = convert.session_state(
             stamp, int(s.state), int(s.mode), int(s.previous_state), s.reason,
-            self.session['session_id'], self.session['protocol'], self.session['subject_id'],
-            int(self.session['trial']), s.assistance_count, s.current_assistance_time(t),
-            s.deviation, s.blend.value(t)))
+            info.session_id, info.protocol, info.subject_id, int(info.trial),
+            s.assistance_count, s.current_assistance_time(t), s.deviation, s.blend.value(t))
+        self.state_pub.publish(msg)
+        for listener in self._listeners:
+            listener(msg)
         self.last_publish_wall = time.monotonic()
+
+    def add_listener(self, listener: Callable[[SessionState], None]) -> None:
+        """In-process (the station process): ``listener`` gets every published state at
+        once, before any DDS delivery, so the hosted driver, trajectory and controller act on
+        a transition in the tick it was decided in."""
+        self._listeners.append(listener)
+
+    def observe(self, sample: convert.RobotSample, target: convert.TargetSample | None,
+                tick: int, effort: np.ndarray) -> None:
+        """In-process (``direct=True``): one tick's state, its target and the command that
+        answers it, checked as the three subscriptions would check them."""
+        self.last_state_key = sample.key
+        self._data_asserts_liveliness('robot_state')
+        self._data_asserts_liveliness('effort_command')
+        self.monitor.observe(sample, target, tick, effort, time.monotonic())
+
+    def controller_fault(self, reason: str) -> None:
+        """The controller reports a fault (zero effort): latch ESTOP."""
+        self.monitor.controller_fault(reason)
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -269,11 +284,11 @@ class SupervisorNode(Node):
         return topic in self.suspect and self.watchdog.age(topic, now) > self._confirm_window()
 
     def _confirm_dead(self, now: float) -> None:
-        if self.sup.state not in _ACTIVE:
+        if self.sup.state not in ACTIVE:
             return
         for topic, reason in list(self.suspect.items()):
             if self._confirmed(topic, now):
-                self._estop(reason)
+                self.monitor.estop(reason)
                 self.suspect.pop(topic, None)
 
     def _on_state(self, msg: RobotState) -> None:
@@ -281,37 +296,22 @@ class SupervisorNode(Node):
         try:
             sample = convert.robot_sample(msg, self.spec.joint_names)
         except convert.MessageError as exc:
-            self.rejected += 1
-            self._estop(f'malformed robot_state: {exc}')
+            self.monitor.rejected += 1
+            self.monitor.estop(f'malformed robot_state: {exc}')
             return
-        self.watchdog.feed('robot_state', now)
-        self._data_asserts_liveliness('robot_state')
-        self.last_state = sample
-        self.last_state_msg_stamp = msg.header.stamp
+        self.last_state_key = sample.key
         self.states[sample.key] = sample
         while len(self.states) > 4096:
             self.states.popitem(last=False)
-        if sample.status & RobotState.STATUS_FAULT and self.sup.state is not State.FAULT:
-            self._event(Event.FAULT, 'driver reports STATUS_FAULT')
-            return
-        if sample.status & RobotState.STATUS_ESTOP:
-            if self.echo_until is not None and now < self.echo_until:
-                pass   # the driver still obeys our own e-stop, which the reset just released
-            else:
-                self.echo_until = None
-                self._estop('driver reports STATUS_ESTOP')
-        problems = check_limits(self.limits, sample.position, sample.velocity, sample.effort)
-        problems += check_interaction(self.limits, sample.interaction)
-        if problems:
-            self._estop('limit violation: ' + '; '.join(problems))
-        if sample.key in self.targets:
-            self._check(sample, self.targets[sample.key])
+        self._data_asserts_liveliness('robot_state')
+        if self.monitor.state(sample, now) and sample.key in self.targets:
+            self.monitor.check(sample, self.targets[sample.key])
 
     def _on_target(self, msg: Target) -> None:
         try:
             ts = convert.target_sample(msg)
         except convert.MessageError as exc:
-            self.rejected += 1
+            self.monitor.rejected += 1
             self.get_logger().warning(f'target rejected: {exc}', throttle_duration_sec=1.0)
             return
         self.targets[ts.key] = ts
@@ -319,49 +319,26 @@ class SupervisorNode(Node):
             self.targets.popitem(last=False)
         sample = self.states.get(ts.key)
         if sample is not None:
-            self._check(sample, ts)
-
-    def _check(self, sample: convert.RobotSample, target: convert.TargetSample) -> None:
-        """Deviation logic and the end of the exercise, on a matched state and target."""
-        s = self.sup
-        if s.state not in (State.RUNNING, State.ASSISTING):
-            return
-        if target.active:
-            self.seen_active_target = True
-            pos = sample.task_position if target.space == Target.SPACE_TASK else sample.position
-            if pos.shape != target.position.shape:
-                self.rejected += 1
-                return
-            tr = s.update(sample.t, target.position, pos, target.space == Target.SPACE_TASK)
-            if tr is not None:
-                self._log(tr)
-        elif self.seen_active_target and target.progress >= 1.0:
-            self._event(Event.FINISH, f'{target.kind or "exercise"} trajectory finished')
+            self.monitor.check(sample, ts)
 
     def _on_command(self, msg: EffortCommand) -> None:
-        self.watchdog.feed('effort_command', time.monotonic())
         self._data_asserts_liveliness('effort_command')
-        eff = np.asarray(msg.effort, dtype=float)
-        if eff.shape != (len(self.spec.joint_names),) or not np.all(np.isfinite(eff)):
-            self.rejected += 1
-            self._estop(f'malformed effort_command (tick {msg.tick}): {eff.size} values or NaN')
-            return
-        over = np.abs(eff) > self.limits.effort
-        if np.any(over):
-            j = int(np.argmax(over))
-            self._estop(f'commanded {self.spec.joint_names[j]} effort {eff[j]:.4g} beyond '
-                        f'+-{self.limits.effort[j]:.4g}')
+        self.monitor.command(int(msg.tick), np.asarray(msg.effort, dtype=float),
+                             time.monotonic())
 
     def _on_status(self, msg: ControllerStatus) -> None:
         if msg.fault:
-            self._estop(f'controller fault: {msg.fault_reason}')
+            self.controller_fault(msg.fault_reason)
 
     # -- wall clock ----------------------------------------------------------------------
 
     def _on_wall_tick(self) -> None:
         now = time.monotonic()
         self._confirm_dead(now)
-        for topic in ('robot_state', 'effort_command'):
+        # In the station process the publishers are this process's own nodes; a graph query
+        # there would block the control loop while DDS discovery holds the graph (seen:
+        # 336 ms when the runner's participant joined).
+        for topic in () if self.direct else _TOPICS:
             count = self.count_publishers(topic)
             if count > 0:
                 self.discovered[topic] = True
@@ -374,11 +351,15 @@ class SupervisorNode(Node):
                 # A publisher that comes back must assert its liveliness again.
                 self.ever_alive[topic] = False
                 self.alive[topic] = 0
-        if self.sup.state in _ACTIVE:
-            stale = self.watchdog.stale(now)
-            if stale:
-                self._estop('stale data: ' + '; '.join(stale))
-        self._auto_transitions(now)
+        waiting = self.monitor.tick(now, self._link_problem(now))
+        if waiting is None:
+            self.init_wall = None
+        elif self.init_wall is None:
+            self.init_wall = now
+        elif now - self.init_wall >= 5.0:
+            # Say what READY waits for, 5 s after INITIALIZING and every 5 s after that.
+            self.init_wall = now
+            self.get_logger().warning('not READY yet: ' + '; '.join(waiting))
         if now - self.last_publish_wall >= 1.0 / self.state_rate:
             self._publish_state()
         if now - self.last_diag_wall >= 1.0:
@@ -396,70 +377,33 @@ class SupervisorNode(Node):
             return f'{self.suspect[topic]}, no data for {age:.3f} s'
         if not required:
             return ''
-        if self.count_publishers(topic) == 0:
+        if not self.direct and self.count_publishers(topic) == 0:
             return f'{topic} publisher not discovered yet'
         if not self.ever_alive[topic]:
             return f'{topic} publisher discovered but not alive yet (liveliness not asserted)'
         return ''
 
-    def _control_alive(self, now: float) -> str:
-        """Why the control loop is not fit to start a session ('' = it is).
-
-        READY is entered only when this is '' and start_session checks it again, so READY
-        means that a start would be accepted now: callers wait for READY, not retry.
-        """
-        problems = [p for p in (
+    def _link_problem(self, now: float) -> str:
+        """Why the control publishers are not fit ('' = they are): the DDS part of the
+        READY and start rules; the monitor adds the data's freshness."""
+        return '; '.join(p for p in (
             self._publisher_problem('robot_state', now),
-            self._publisher_problem('effort_command', now, self.require_controller)) if p]
-        if problems:
-            return '; '.join(problems)
-        if not self._fresh(now):
-            return 'no fresh robot_state'
-        if self.require_controller and not self._fresh(now, 'effort_command'):
-            # The staleness bound of a running session (it was 1 s: READY, then an e-stop
-            # on stale data right after the start).
-            return 'no controller answering (effort_command)'
-        return ''
+            self._publisher_problem('effort_command', now, self.require_controller)) if p)
 
-    def _fresh(self, now: float, topic: str = 'robot_state') -> bool:
-        limit = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
-        return self.watchdog.age(topic, now) <= limit
-
-    def _auto_transitions(self, now: float) -> None:
-        s = self.sup
-        if s.state is State.IDLE and self._fresh(now):
-            self._event(Event.INITIALIZE, 'robot data flowing: start position recorded')
-        elif s.state is State.INITIALIZING and self.last_state is not None:
-            rest = robot_at_rest(self.last_state.velocity, self.cfg.rest_velocity)
-            safe = not check_limits(self.limits, self.last_state.position,
-                                    self.last_state.velocity)
-            control = self._control_alive(now)
-            if rest and safe and not control:
-                self._event(Event.INITIALIZED, 'robot at rest within its limits, controller up')
-                self.init_wall = None
-                return
-            # Say what READY waits for, 5 s after INITIALIZING and every 5 s after that.
-            if self.init_wall is None:
-                self.init_wall = now
-            elif now - self.init_wall >= 5.0:
-                self.init_wall = now
-                why = [w for w in (
-                    '' if rest else 'robot moving (|v| > '
-                                    f'{self.cfg.rest_velocity:g} rad/s)',
-                    '' if safe else 'robot outside its limits', control) if w]
-                self.get_logger().warning('not READY yet: ' + '; '.join(why))
+    def _control_alive(self, now: float) -> str:
+        return self.monitor.control_problem(now, self._link_problem(now))
 
     def _publish_diagnostics(self, now: float) -> None:
         self.last_diag_wall = now
         s = self.sup
-        level = (DiagnosticStatus.ERROR if s.state in _SAFE else DiagnosticStatus.OK)
+        level = (DiagnosticStatus.ERROR if s.state in SAFE else DiagnosticStatus.OK)
         values = {'state': s.state.name, 'mode': s.mode.name, 'reason': s.reason,
                   'assistance_count': s.assistance_count,
                   'assistance_time': f'{s.current_assistance_time(self._t()):.3f}',
                   'robot_state_age': f'{self.watchdog.age("robot_state", now):.3f}',
                   'effort_command_age': f'{self.watchdog.age("effort_command", now):.3f}',
                   'start_blocked_by': self._control_alive(now) or 'nothing',
-                  'rejected_messages': self.rejected,
+                  'rejected_messages': self.monitor.rejected,
                   'time_model': 'lock-step' if self.lockstep else 'real-time'}
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -479,40 +423,23 @@ class SupervisorNode(Node):
         if self.sup.state is State.ESTOP:
             res.success, res.message = True, 'e-stop already latched'
             return res
-        return self._reply(res, self._event(Event.ESTOP, 'e-stop requested (service)'))
+        return self._reply(res, self.monitor.event(Event.ESTOP, 'e-stop requested (service)'))
 
     def _srv_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        now = time.monotonic()
-        if self.sup.state in _SAFE:
-            if not self._fresh(now) or self.count_publishers(contract.ROBOT_STATE) == 0:
-                res.success, res.message = False, 'reset refused: no fresh robot_state'
-                return res
-            if self.last_state is not None:
-                problems = check_limits(self.limits, self.last_state.position,
-                                        self.last_state.velocity)
-                if problems:
-                    res.success = False
-                    res.message = 'reset refused: ' + '; '.join(problems)
-                    return res
-        speed = (float(np.max(np.abs(self.last_state.velocity)))
-                 if self.last_state is not None else float('inf'))
-        tr = self.sup.request_reset(self._t(), speed, 'reset requested (service)')
-        self._log(tr)
-        if tr.accepted and tr.source in _SAFE:
-            self.echo_until = now + (self.lockstep_stale_timeout if self.lockstep
-                                     else self.stale_timeout)
-        if tr.accepted:
-            self.seen_active_target = False
-        return self._reply(res, tr)
+        gone = (self.sup.state in SAFE
+                and self.count_publishers(contract.ROBOT_STATE) == 0)
+        res.success, res.message = self.monitor.reset(
+            time.monotonic(), 'no robot_state publisher' if gone else '')
+        return res
 
     def _srv_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        return self._reply(res, self._event(Event.STOP, 'session stopped (service)'))
+        return self._reply(res, self.monitor.event(Event.STOP, 'session stopped (service)'))
 
     def _srv_pause(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        return self._reply(res, self._event(Event.PAUSE, 'paused (service)'))
+        return self._reply(res, self.monitor.event(Event.PAUSE, 'paused (service)'))
 
     def _srv_resume(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        return self._reply(res, self._event(Event.RESUME, 'resumed (service)'))
+        return self._reply(res, self.monitor.event(Event.RESUME, 'resumed (service)'))
 
     def _srv_set_mode(self, req: SetMode.Request, res: SetMode.Response) -> SetMode.Response:
         try:
@@ -522,30 +449,16 @@ class SupervisorNode(Node):
             res.message = f'unknown mode {req.mode}; valid: 0 PASSIVE, 1 ACTIVE_ASSIST, ' \
                           '2 RESISTIVE'
             return res
-        return self._reply(res, self._event(Event.SET_MODE, '', mode))
+        return self._reply(res, self.monitor.event(Event.SET_MODE, '', mode))
 
     def _srv_start(self, req: StartSession.Request, res: StartSession.Response
                    ) -> StartSession.Response:
-        try:
-            mode = Mode(req.mode)
-        except ValueError:
-            res.success = False
-            res.message = f'unknown mode {req.mode}; valid: 0, 1, 2'
-            return res
-        why = self._control_alive(time.monotonic())
-        if self.sup.state is State.READY and why:
-            res.success, res.message = False, f'start refused: {why}'
+        now = time.monotonic()
+        info = SessionInfo(req.session_id, req.protocol, req.subject_id, int(req.trial))
+        res.success, res.message = self.monitor.start(info, int(req.mode), now,
+                                                      self._link_problem(now))
+        if not res.success and res.message.startswith('start refused: '):
             self.get_logger().warning(res.message)
-            return res
-        if self.sup.state is State.READY:
-            self.session = {'session_id': req.session_id, 'protocol': req.protocol,
-                            'subject_id': req.subject_id, 'trial': int(req.trial)}
-            self.seen_active_target = False
-        res = self._reply(res, self._event(
-            Event.START, f'session {req.session_id!r} trial {req.trial} started in mode '
-            f'{mode.name}', mode))
-        if not res.success and why and self.sup.state in (State.IDLE, State.INITIALIZING):
-            res.message += f' (not ready yet: {why})'   # what READY still waits for
         return res
 
 

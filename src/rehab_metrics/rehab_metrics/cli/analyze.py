@@ -2,11 +2,14 @@
 
 Usage::
 
-    rehab-analyze SESSION_BAG [--out DIR] [--cycle-period S] [--quiet]
+    rehab-analyze SESSION_BAG [--out DIR] [--cycle-period S] [--isometric-max N[,N]] [--quiet]
 
 SESSION_BAG is a rosbag2 directory, one ``.mcap`` file, or a session folder whose ``bag/``
 holds one rosbag2 directory. The bag's messages go through the same
-:class:`~rehab_metrics.core.session.SessionAnalyzer` as the live metrics node. Written to
+:class:`~rehab_metrics.core.session.SessionAnalyzer` as the live metrics node, decoded in
+bulk (:mod:`rehab_metrics.core.offline`; the same numbers as one message at a time). The
+subject's isometric maximum for blocked notes is ``--isometric-max``, else ``isometric_max``
+in the session metadata's ``parameters``, else an 'isometric' phase in the bag. Written to
 DIR (default: the session folder, i.e. the parent of ``bag/``, else the bag's parent):
 
 * ``metrics.json``: the whole summary, plus ``source`` (bag path, what was lost);
@@ -49,6 +52,7 @@ EXPECTED_TYPES = {
     'notes': 'rehab_interfaces/msg/NoteArray',
     'supervisor': 'rehab_interfaces/msg/SessionState',
     'status': 'rehab_interfaces/msg/ControllerStatus',
+    'effort_command': 'rehab_interfaces/msg/EffortCommand',
 }
 
 
@@ -117,10 +121,56 @@ def bag_dirs(folder: Path) -> list[Path]:
     return out
 
 
+def _metadata_isometric_max(metadata: dict[str, str], out: TextIO, path: Path
+                            ) -> tuple[float, ...]:
+    """The subject's isometric maximum from the session metadata: ``isometric_max`` (N, one
+    value or [index, middle]) in the ``parameters`` JSON, as a runner that measured it before
+    the game records it; () when absent or unusable (with a notice)."""
+    try:
+        params = json.loads(metadata.get('parameters') or '{}')
+    except ValueError:
+        return ()
+    value = params.get('isometric_max') if isinstance(params, dict) else None
+    if value is None:
+        return ()
+    vals = value if isinstance(value, list) else [value]
+    try:
+        out_vals = tuple(float(v) for v in vals)
+        JudgeConfig(isometric_max=out_vals)
+    except (TypeError, ValueError) as exc:
+        out.write(f'notice: {path}: session metadata isometric_max {value!r} unusable: '
+                  f'{exc}\n')
+        return ()
+    return out_vals
+
+
+def _feed_messages(reader: Any, analyzer: SessionAnalyzer, wanted: set[str], bar: ProgressBar,
+                   undecodable: dict[str, int]) -> None:
+    """The per-message path: every message deserialized and fed on its own."""
+    for raw in reader.raw_messages():
+        bar.update()
+        if raw.topic not in wanted:
+            continue
+        try:
+            msg = reader.deserialize(raw.data, raw.msgtype)
+        except Exception as exc:  # noqa: BLE001 - one bad message must not stop a read
+            undecodable[raw.topic] = undecodable.get(raw.topic, 0) + 1
+            if undecodable[raw.topic] == 1:
+                reader.report.errors.append(
+                    f'{reader.path}: {raw.topic} at {raw.log_time_ns} ns: cannot deserialize: '
+                    f'{exc}')
+            continue
+        analyzer.feed(raw.topic, raw.log_time_ns * 1e-9, msg)
+
+
 def analyze_bag(path: Path, config: AnalyzerConfig | None = None,
                 judge: JudgeConfig | None = None, progress: bool = True,
-                notices: TextIO | None = None) -> dict[str, Any]:
+                notices: TextIO | None = None, bulk: bool = True) -> dict[str, Any]:
     """Summary dict of one bag (see SessionAnalyzer.summary) with a ``source`` section.
+
+    ``bulk`` (default) decodes the messages many at a time
+    (:func:`rehab_metrics.core.offline.feed_bag`); False deserializes and feeds them one by
+    one. Both give the same summary.
 
     Raises AnalysisError when the bag cannot be opened at all; damage found while reading
     is reported in ``source`` (``truncated``, ``errors``, ``lost_bytes``) instead.
@@ -157,27 +207,21 @@ def analyze_bag(path: Path, config: AnalyzerConfig | None = None,
             kept_errors.append(err)
     reader.report.errors[:] = kept_errors
     analyzer = SessionAnalyzer(config, judge)
+    iso = _metadata_isometric_max(reader.metadata, out, path)
+    if iso:
+        analyzer.use_isometric_max(iso, 'metadata')
     # Raw records of every topic drive the bar (its total is the bag's message count); only
-    # the wanted ones are deserialized.
-    wanted_set = set(wanted)
+    # the wanted ones are decoded.
     bar = ProgressBar(reader.message_count, f'analysing {path.name}', out,
                       enabled=progress and reader.message_count > 20000)
     undecodable: dict[str, int] = {}
     try:
-        for raw in reader.raw_messages():
-            bar.update()
-            if raw.topic not in wanted_set:
-                continue
-            try:
-                msg = reader.deserialize(raw.data, raw.msgtype)
-            except Exception as exc:  # noqa: BLE001 - one bad message must not stop a read
-                undecodable[raw.topic] = undecodable.get(raw.topic, 0) + 1
-                if undecodable[raw.topic] == 1:
-                    reader.report.errors.append(
-                        f'{path}: {raw.topic} at {raw.log_time_ns} ns: cannot deserialize: '
-                        f'{exc}')
-                continue
-            analyzer.feed(raw.topic, raw.log_time_ns * 1e-9, msg)
+        if bulk:
+            from rehab_metrics.core.offline import feed_bag
+            stats = feed_bag(reader, analyzer, wanted, progress=bar.update)
+            undecodable = stats.undecodable
+        else:
+            _feed_messages(reader, analyzer, set(wanted), bar, undecodable)
     except Exception as exc:  # noqa: BLE001 - keep what was analysed, say what stopped it
         reader.report.errors.append(f'{path}: reading stopped: {exc}')
     finally:
@@ -289,6 +333,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help='output folder (default: the session folder)')
     p.add_argument('--cycle-period', type=float, default=0.0,
                    help='known cycle period in s (default: cut at Target.segment changes)')
+    p.add_argument('--isometric-max', type=str, default='',
+                   help="the subject's isometric maximum force, N: one value or "
+                        "'index,middle' (default: the session metadata's, else an "
+                        "'isometric' phase in the bag, else effort is not computed)")
     p.add_argument('--quiet', action='store_true', help='no progress bar')
     return p
 
@@ -298,7 +346,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         bag = resolve_bag(args.bag)
         config = AnalyzerConfig(cycle_period=args.cycle_period)
-        summary = analyze_bag(bag, config, progress=not args.quiet)
+        iso = tuple(float(x) for x in args.isometric_max.split(',') if x.strip())
+        judge = JudgeConfig(isometric_max=iso)
+        summary = analyze_bag(bag, config, judge, progress=not args.quiet)
         out = args.out if args.out is not None else default_out(bag, args.bag)
         files = write_outputs(summary, out)
     except (AnalysisError, ValueError) as exc:

@@ -32,12 +32,16 @@ import io
 import json
 import os
 import re
+import struct
+import zlib
 from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 from pathlib import Path
 from typing import Any, NamedTuple
 
+import numpy as np
+import numpy.typing as npt
 import yaml
 from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
@@ -68,6 +72,7 @@ _OP_SCHEMA = 0x03
 _OP_CHANNEL = 0x04
 _OP_MESSAGE = 0x05
 _OP_CHUNK = 0x06
+_OP_MESSAGE_INDEX = 0x07
 _OP_METADATA = 0x0C
 _OP_DATA_END = 0x0F
 # Bytes a message record adds to its payload inside a chunk: opcode, length, channel id,
@@ -629,6 +634,130 @@ class RawMessage(NamedTuple):
     data: bytes
 
 
+class RawBlock(NamedTuple):
+    """Many recorded messages at once: their CDR bytes live in one buffer.
+
+    Message ``i`` is ``buffer[offset[i]:offset[i] + length[i]]``, recorded on
+    ``topics[topic[i]]`` (type ``msgtypes[topic[i]]``) at ``log_time[i]`` ns. Messages are
+    in the order :meth:`BagReader.raw_messages` yields them.
+    """
+
+    topics: tuple[str, ...]
+    msgtypes: tuple[str, ...]
+    topic: npt.NDArray[np.int32]
+    log_time: npt.NDArray[np.int64]
+    offset: npt.NDArray[np.int64]
+    length: npt.NDArray[np.int64]
+    buffer: bytes
+
+    def __len__(self) -> int:
+        return int(self.topic.size)
+
+    def data(self, i: int) -> bytes:
+        o = int(self.offset[i])
+        return self.buffer[o:o + int(self.length[i])]
+
+
+class _BlockBuilder:
+    """Collects decompressed chunks (or single messages) into :class:`RawBlock` s."""
+
+    def __init__(self, topics: tuple[str, ...], msgtypes: tuple[str, ...]) -> None:
+        self.topics, self.msgtypes = topics, msgtypes
+        self._clear()
+
+    def _clear(self) -> None:
+        self.buffers: list[bytes] = []
+        self.size = 0
+        self.parts: list[tuple[npt.NDArray[np.int32], npt.NDArray[np.int64],
+                               npt.NDArray[np.int64], npt.NDArray[np.int64]]] = []
+        self.count = 0
+        self.singles: list[tuple[int, int, bytes]] = []
+
+    def add_chunk(self, buffer: bytes, topic: npt.NDArray[np.int32],
+                  log_time: npt.NDArray[np.int64], offset: npt.NDArray[np.int64],
+                  length: npt.NDArray[np.int64]) -> None:
+        self._flush_singles()
+        self.parts.append((topic, log_time, offset + self.size, length))
+        self.buffers.append(buffer)
+        self.size += len(buffer)
+        self.count += int(topic.size)
+
+    def add_message(self, topic: int, log_time: int, data: bytes) -> None:
+        self.singles.append((topic, log_time, data))
+        self.count += 1
+
+    def _flush_singles(self) -> None:
+        if not self.singles:
+            return
+        lengths = np.array([len(d) for _, _, d in self.singles], dtype=np.int64)
+        starts = np.concatenate(([0], np.cumsum(lengths)[:-1])).astype(np.int64)
+        self.parts.append((np.array([t for t, _, _ in self.singles], dtype=np.int32),
+                           np.array([t for _, t, _ in self.singles], dtype=np.int64),
+                           starts + self.size, lengths))
+        buf = b''.join(d for _, _, d in self.singles)
+        self.buffers.append(buf)
+        self.size += len(buf)
+        self.singles = []
+
+    def take(self) -> RawBlock | None:
+        self._flush_singles()
+        if not self.parts:
+            return None
+        cols = [np.concatenate([p[k] for p in self.parts]) for k in range(4)]
+        block = RawBlock(self.topics, self.msgtypes, cols[0].astype(np.int32),
+                         cols[1].astype(np.int64), cols[2].astype(np.int64),
+                         cols[3].astype(np.int64), b''.join(self.buffers))
+        self._clear()
+        return block
+
+
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == 'zstd':
+        import zstandard
+        out: bytes = zstandard.decompress(data, size)
+        return out
+    if compression == 'lz4':
+        import lz4.frame
+        out = lz4.frame.decompress(data)
+        return out
+    if compression == '':
+        return data
+    raise BagError(f'unknown chunk compression {compression!r}')
+
+
+def _chunk_records(buffer: bytes, start: int = 0) -> Iterator[tuple[int, int, int]]:
+    """(opcode, body offset, body length) of each record in a decompressed chunk."""
+    pos, end = start, len(buffer)
+    unpack = struct.Struct('<BQ').unpack_from
+    while pos + 9 <= end:
+        opcode, length = unpack(buffer, pos)
+        if pos + 9 + length > end:
+            raise BagError(f'chunk record at byte {pos} runs past the chunk end')
+        yield opcode, pos + 9, length
+        pos += 9 + length
+    if pos != end:
+        raise BagError(f'chunk ends inside a record header at byte {pos}')
+
+
+def _message_index(data: bytes) -> dict[int, npt.NDArray[np.uint64]]:
+    """Channel id -> (n, 2) array of (log time, record offset) from MessageIndex records."""
+    out: dict[int, npt.NDArray[np.uint64]] = {}
+    pos, end = 0, len(data)
+    while pos + 9 <= end:
+        opcode, length = struct.unpack_from('<BQ', data, pos)
+        body = pos + 9
+        if body + length > end:
+            raise BagError('message index record runs past its region')
+        if opcode == _OP_MESSAGE_INDEX:
+            channel, size = struct.unpack_from('<HI', data, body)
+            if size % 16 or body + 6 + size > body + length:
+                raise BagError('malformed message index record')
+            pairs = np.frombuffer(data, dtype='<u8', count=size // 8, offset=body + 6)
+            out[int(channel)] = pairs.reshape(-1, 2)
+        pos = body + length
+    return out
+
+
 @dataclass
 class _SchemaInfo:
     name: str
@@ -1012,6 +1141,108 @@ class BagReader:
         for m in self._raw(topics, start_ns):
             self.report.messages_read += 1
             yield m
+
+    def raw_blocks(self, min_messages: int = 50_000) -> Iterator[RawBlock]:
+        """Every message of the bag, as :meth:`raw_messages` yields them, in blocks of at
+        least ``min_messages`` (the last may be smaller).
+
+        The fast path for offline analysis: an indexed file whose chunks are in log-time
+        order is read chunk by chunk, each decompressed once (CRC checked) and its messages
+        located through the chunk's message index (checked against the records), without a
+        Python object per message. Other files (recovered, unordered chunks) go through the
+        per-message reader. Damage is reported in :attr:`report` as :meth:`raw_messages`
+        does; ``report.messages_read`` counts the messages of each yielded block.
+        """
+        names = tuple(sorted(self.topics))
+        builder = _BlockBuilder(names, tuple(self.topics[n] for n in names))
+        ids = {n: i for i, n in enumerate(names)}
+        for f in self._files:
+            for done in self._file_blocks(f, builder, ids):
+                if done and builder.count >= min_messages:
+                    block = builder.take()
+                    if block is not None:
+                        self.report.messages_read += len(block)
+                        yield block
+        block = builder.take()
+        if block is not None:
+            self.report.messages_read += len(block)
+            yield block
+
+    def _file_blocks(self, f: _McapFile, builder: _BlockBuilder,
+                     ids: dict[str, int]) -> Iterator[bool]:
+        """Adds the messages of one file to ``builder``; yields True whenever a block may be
+        taken (after each chunk or message)."""
+        if f.indexed:
+            try:
+                with open(f.path, 'rb') as fh:
+                    reader = SeekingReader(fh, validate_crcs=True)
+                    summary = reader.get_summary()
+                    if _chunks_in_time_order(summary):
+                        assert summary is not None
+                        lut = np.full(1 << 16, -1, dtype=np.int32)
+                        for cid, c in summary.channels.items():
+                            if c.topic in ids:
+                                lut[cid] = ids[c.topic]
+                        for ci in sorted(summary.chunk_indexes,
+                                         key=lambda c: c.chunk_start_offset):
+                            self._read_chunk(fh, ci, lut, builder)
+                            yield True
+                        return
+            except Exception as exc:  # noqa: BLE001 - report damage, keep what was read
+                self.report.errors.append(f'{f.path}: read failed: {exc}')
+                return
+        for m in self._iter_file(f, None, None):
+            tid = ids.get(m.topic)
+            if tid is not None:
+                builder.add_message(tid, m.log_time_ns, m.data)
+                yield True
+
+    @staticmethod
+    def _read_chunk(fh: Any, ci: Any, lut: npt.NDArray[np.int32],
+                    builder: _BlockBuilder) -> None:
+        """One chunk's messages into ``builder``; ``lut`` maps channel id -> topic id (-1:
+        not read)."""
+        fh.seek(ci.chunk_start_offset + 1 + 8)
+        chunk = Chunk.read(ReadDataStream(fh))
+        data = _decompress(chunk.compression, chunk.data, chunk.uncompressed_size)
+        if chunk.uncompressed_crc != 0 and zlib.crc32(data) != chunk.uncompressed_crc:
+            raise BagError(f'chunk at byte {ci.chunk_start_offset}: CRC mismatch')
+        index: dict[int, npt.NDArray[np.uint64]] = {}
+        if ci.message_index_length:
+            fh.seek(ci.chunk_start_offset + ci.chunk_length)
+            index = _message_index(fh.read(ci.message_index_length))
+        if index:
+            chans = [np.full(len(v), cid, dtype=np.int64) for cid, v in index.items()]
+            pairs = np.concatenate(list(index.values())).astype(np.int64)
+            chan = np.concatenate(chans)
+            order = np.argsort(pairs[:, 1], kind='stable')
+            pairs, chan = pairs[order], chan[order]
+            offs = pairs[:, 1]
+            flat = np.frombuffer(data, dtype=np.uint8)
+            if offs.size and (offs.min() < 0 or offs.max() + 9 + 22 > len(data)):
+                raise BagError(f'chunk at byte {ci.chunk_start_offset}: message index '
+                               'points outside the chunk')
+            head = flat[offs[:, None] + np.arange(9 + 2 + 4 + 8, dtype=np.int64)]
+            rec_len = head[:, 1:9].copy().view('<u8')[:, 0].astype(np.int64)
+            rec_chan = head[:, 9:11].copy().view('<u2')[:, 0].astype(np.int64)
+            rec_time = head[:, 15:23].copy().view('<u8')[:, 0].astype(np.int64)
+            if not (np.all(head[:, 0] == _OP_MESSAGE) and np.all(rec_chan == chan)
+                    and np.all(rec_time == pairs[:, 0]) and np.all(rec_len >= 22)
+                    and np.all(offs + 9 + rec_len <= len(data))):
+                raise BagError(f'chunk at byte {ci.chunk_start_offset}: message index does '
+                               'not match the records')
+            offset, length, times = offs + 9 + 22, rec_len - 22, rec_time
+        else:
+            rows = []
+            for opcode, body, length_ in _chunk_records(data):
+                if opcode == _OP_MESSAGE:
+                    cid, _seq, log_time = struct.unpack_from('<HIQ', data, body)
+                    rows.append((cid, log_time, body + 22, length_ - 22))
+            arr = np.array(rows, dtype=np.int64).reshape(-1, 4)
+            chan, times, offset, length = arr[:, 0], arr[:, 1], arr[:, 2], arr[:, 3]
+        topic = lut[chan]
+        keep = topic >= 0
+        builder.add_chunk(data, topic[keep], times[keep], offset[keep], length[keep])
 
     def messages(self, topics: Iterable[str] | str | None = None, *,
                  start_ns: int | None = None) -> Iterator[BagMessage]:

@@ -10,6 +10,10 @@ index or by the known cycle period), each cycle is time-normalised to 0..100 % o
 * eq. 13-14: population SD (divide by n) and mean of those per-cycle RMS values,
 * eq. 15: RMS of the mean torque over the percent grid.
 
+The spread of one cycle is undefined: with a single cycle every SD (eq. 13 and the angle and
+torque bands) is NaN, reported as such, not 0. Non-finite samples are refused (a NaN would
+otherwise run through every average).
+
 Erratum (ours): seed 004 eq. 11 writes the average angle with a cycle superscript j; the
 average over cycles has none (eq. 9), so e^j = theta^j - theta_bar.
 
@@ -141,7 +145,7 @@ class CycleStatistics:
     rms_ref_vs_mean: float       # eq. 10, rad
     cycle_rms: tuple[float, ...]  # eq. 12 per cycle, rad
     mean_cycle_rms: float        # eq. 14, rad
-    sd_cycle_rms: float          # eq. 13, rad
+    sd_cycle_rms: float          # eq. 13, rad (NaN for one cycle)
     torque_rms: float            # eq. 15, N*m
     durations: tuple[float, ...]  # s per cycle
 
@@ -170,6 +174,10 @@ def cycle_statistics(cycles: Sequence[Cycle], n_points: int = N_POINTS) -> Cycle
     """Seed 004 eq. 9-15 over ``cycles`` (at least one) of one joint."""
     if not cycles:
         raise MetricInputError('cycle statistics need at least one cycle')
+    for i, c in enumerate(cycles):
+        for name in ('t', 'angle', 'reference', 'torque'):
+            if not np.all(np.isfinite(np.asarray(getattr(c, name), dtype=np.float64))):
+                raise MetricInputError(f'cycle {i} (counted from 0): {name} holds NaN or inf')
     ends = [c.t_end for c in cycles]
     ang = np.stack([time_normalize(c.t, c.angle, n_points, e) for c, e in zip(cycles, ends,
                                                                               strict=True)])
@@ -183,12 +191,16 @@ def cycle_statistics(cycles: Sequence[Cycle], n_points: int = N_POINTS) -> Cycle
     rms_ref = _rms(reference - mean_angle)               # eq. 10
     per_cycle = tuple(_rms(a - mean_angle) for a in ang)  # eq. 11-12
     mean_rms = float(np.mean(per_cycle))                 # eq. 14
-    sd_rms = float(np.sqrt(np.mean((np.asarray(per_cycle) - mean_rms) ** 2)))  # eq. 13
+    one = len(cycles) == 1    # the spread of one cycle is undefined
+    sd_rms = math.nan if one else float(
+        np.sqrt(np.mean((np.asarray(per_cycle) - mean_rms) ** 2)))  # eq. 13
+    undefined = np.full(n_points, math.nan)
     return CycleStatistics(
         n_cycles=len(cycles),
         percent=np.linspace(0.0, 100.0, n_points),
-        mean_angle=mean_angle, sd_angle=ang.std(axis=0), reference=reference,
-        mean_torque=mean_torque, sd_torque=tq.std(axis=0),
+        mean_angle=mean_angle, sd_angle=undefined if one else ang.std(axis=0),
+        reference=reference, mean_torque=mean_torque,
+        sd_torque=undefined.copy() if one else tq.std(axis=0),
         rms_ref_vs_mean=rms_ref, cycle_rms=per_cycle, mean_cycle_rms=mean_rms,
         sd_cycle_rms=sd_rms, torque_rms=_rms(mean_torque),  # eq. 15
         durations=tuple(c.duration for c in cycles))

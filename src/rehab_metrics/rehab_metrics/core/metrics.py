@@ -28,6 +28,10 @@ __all__ = [
     'AssistanceEpisode',
     'AssistanceTracker',
     'BoxStats',
+    'CHATTER_SATURATED',
+    'CHATTER_SIGN_CHANGES',
+    'EFFORT_BANDWIDTH',
+    'EffortQuality',
     'FloatArray',
     'INDIVIDUATION_RATIO_LIMIT',
     'PositionError',
@@ -38,6 +42,7 @@ __all__ = [
     'TrackingAccumulator',
     'box_stats',
     'distance_error',
+    'effort_quality',
     'effort_ratio',
     'individuation_ratio',
     'individuation_summary',
@@ -82,18 +87,30 @@ def _pair(a: ArrayLike, b: ArrayLike, na: str, nb: str) -> tuple[FloatArray, Flo
 # ------------------------------------------------------------------------------------------
 
 def motor_function_index(theta_d: ArrayLike, theta: ArrayLike) -> float:
-    """Motor function index P = 1 - |sum theta_d - sum theta| / sum theta_d (seed 000 eq. 24).
+    """Motor function index P = 1 - |sum theta_d - sum theta| / sum |theta_d|, clipped to
+    [0, 1] (seed 000 eq. 24).
 
     ``theta_d`` is the desired (rehab) trajectory, ``theta`` the measured angle, sampled at
-    the same instants (rad). P = 1 for perfect tracking. The seed states P in [0, 1]; the
-    formula itself can go below 0 (actual sum more than twice the desired) and we return the
-    raw value so that nothing is hidden. NaN when sum theta_d = 0 (P undefined).
+    the same instants (rad | m). P = 1 for perfect tracking.
+
+    The seed writes the denominator as sum theta_d and states P in [0, 1]; its trajectory
+    (0 .. 2.09 rad) never changes sign. We divide by the reference's total magnitude
+    sum |theta_d| instead: for a reference of one sign this *is* the seed's formula (a
+    positive reference gives exactly eq. 24, a negative one, such as RehabRoby's elbow
+    flexion, the P of its mirror image instead of 2 - P), and for a reference crossing zero
+    (sum theta_d near 0, where eq. 24 blows up) it stays well defined: the area mismatch
+    relative to the area the reference sweeps. The raw value can fall below 0 (the actual
+    sum more than twice the desired); it is clipped to the seed's range [0, 1]. NaN when
+    the reference is identically zero (P undefined).
     """
     d, a = _pair(theta_d, theta, 'theta_d', 'theta')
-    sd = float(np.sum(d))
-    if sd == 0.0:
+    return _p_index(float(np.sum(d)), float(np.sum(a)), float(np.sum(np.abs(d))))
+
+
+def _p_index(sum_d: float, sum_a: float, sum_abs_d: float) -> float:
+    if sum_abs_d == 0.0:
         return math.nan
-    return 1.0 - abs(sd - float(np.sum(a))) / sd
+    return min(1.0, max(0.0, 1.0 - abs(sum_d - sum_a) / sum_abs_d))
 
 
 def max_rom(theta: ArrayLike) -> float:
@@ -139,12 +156,59 @@ def position_error(target: ArrayLike, actual: ArrayLike) -> PositionError:
                          mean_abs=float(np.mean(np.abs(e))), n=int(e.size))
 
 
+class _Pending:
+    """Rows of ``k`` parallel arrays waiting to be folded into running sums.
+
+    Rows come in blocks of any size (one sample, or many at once) and leave in batches of
+    exactly the accumulator's batch size, each a fresh contiguous array: the arithmetic of a
+    fold depends on the rows alone, never on how they arrived (live one by one, offline in
+    bulk).
+    """
+
+    def __init__(self, k: int) -> None:
+        self.k = k
+        self.blocks: list[tuple[FloatArray, ...]] = []
+        self.rows = 0
+
+    def add(self, arrays: tuple[FloatArray, ...]) -> None:
+        self.blocks.append(arrays)
+        self.rows += int(arrays[0].shape[0])
+
+    def take(self, n: int) -> tuple[FloatArray, ...]:
+        """The first ``n`` pending rows (n <= rows)."""
+        parts: list[tuple[FloatArray, ...]] = []
+        need = n
+        while need:
+            block = self.blocks[0]
+            m = int(block[0].shape[0])
+            if m <= need:
+                parts.append(block)
+                self.blocks.pop(0)
+                need -= m
+            else:
+                parts.append(tuple(x[:need] for x in block))
+                self.blocks[0] = tuple(x[need:] for x in block)
+                need = 0
+        self.rows -= n
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(self.k))
+
+    def all(self) -> tuple[FloatArray, ...]:
+        """Every pending row, without taking them."""
+        return tuple(np.concatenate([b[i] for b in self.blocks]) for i in range(self.k))
+
+    def copy(self) -> _Pending:
+        out = _Pending(self.k)
+        out.blocks, out.rows = list(self.blocks), self.rows
+        return out
+
+
 class _TrackingSums:
     """Running sums of :class:`TrackingAccumulator` (one per fold of a batch of samples)."""
 
     def __init__(self, n: int) -> None:
         self.count = 0
         self.sum_d = np.zeros(n)
+        self.sum_abs_d = np.zeros(n)
         self.sum_a = np.zeros(n)
         self.sum_e2 = np.zeros(n)
         self.sum_abs = np.zeros(n)
@@ -161,14 +225,13 @@ class _TrackingSums:
                              for k, v in self.__dict__.items()})
         return out
 
-    def fold(self, rows: list[tuple[FloatArray, FloatArray, FloatArray]]) -> None:
-        d = np.array([r[0] for r in rows])
-        a = np.array([r[1] for r in rows])
-        f = np.array([r[2] for r in rows])
+    def fold(self, d: FloatArray, a: FloatArray, f: FloatArray) -> None:
+        """Add a batch: (rows, n) desired, actual and force samples."""
         e = d - a
         ae = np.abs(e)
-        self.count += len(rows)
+        self.count += int(d.shape[0])
         self.sum_d += d.sum(axis=0)
+        self.sum_abs_d += np.abs(d).sum(axis=0)
         self.sum_a += a.sum(axis=0)
         self.sum_e2 += (e * e).sum(axis=0)
         self.sum_abs += ae.sum(axis=0)
@@ -187,8 +250,10 @@ class TrackingAccumulator:
     """Streaming P, ROM, S, W and position error for n joints (seed 000 and seed 002).
 
     ``update(target, position, force)`` takes arrays of shape (n,): desired and measured
-    positions (rad | m) and the force used for S and W (any unit; the caller names it).
-    The results equal the batch functions above on the stacked samples.
+    positions (rad | m) and the force used for S and W (any unit; the caller names it);
+    ``update_many`` takes many samples as (samples, n) arrays, with the same result as
+    updating them one by one. The results equal the batch functions above on the stacked
+    samples.
 
     Samples are folded into the running sums in fixed batches of ``BATCH`` (vectorised: a
     1 kHz stream must cost little); reading a result folds the pending samples into a copy,
@@ -203,7 +268,7 @@ class TrackingAccumulator:
         self.n = n
         self.count = 0
         self._sums = _TrackingSums(n)
-        self._rows: list[tuple[FloatArray, FloatArray, FloatArray]] = []
+        self._rows = _Pending(3)
 
     def update(self, target: FloatArray, position: FloatArray, force: FloatArray) -> None:
         shape = (self.n,)
@@ -211,17 +276,25 @@ class TrackingAccumulator:
             raise MetricInputError(
                 f'target, position and force must have shape ({self.n},), got '
                 f'{target.shape}, {position.shape}, {force.shape}')
-        self._rows.append((target, position, force))
-        self.count += 1
-        if len(self._rows) >= self.BATCH:
-            self._sums.fold(self._rows)
-            self._rows = []
+        self.update_many(target[None, :], position[None, :], force[None, :])
+
+    def update_many(self, target: FloatArray, position: FloatArray, force: FloatArray
+                    ) -> None:
+        """Many samples at once: (samples, n) arrays."""
+        shape = (target.shape[0], self.n)
+        if target.shape != shape or position.shape != shape or force.shape != shape:
+            raise MetricInputError(
+                f'target, position and force must have shape (samples, {self.n}), got '
+                f'{target.shape}, {position.shape}, {force.shape}')
+        self._rows.add((target, position, force))
+        self.count += shape[0]
+        while self._rows.rows >= self.BATCH:
+            self._sums.fold(*self._rows.take(self.BATCH))
 
     def break_path(self) -> None:
         """Start a new path: the next sample adds no work increment (e.g. a new trial)."""
-        if self._rows:
-            self._sums.fold(self._rows)
-            self._rows = []
+        if self._rows.rows:
+            self._sums.fold(*self._rows.take(self._rows.rows))
         self._sums.prev = None
 
     def clone(self) -> TrackingAccumulator:
@@ -229,14 +302,14 @@ class TrackingAccumulator:
         out = TrackingAccumulator(self.n)
         out.count = self.count
         out._sums = self._sums.copy()
-        out._rows = list(self._rows)
+        out._rows = self._rows.copy()
         return out
 
     def _view(self) -> _TrackingSums:
-        if not self._rows:
+        if not self._rows.rows:
             return self._sums
         view = self._sums.copy()
-        view.fold(self._rows)
+        view.fold(*self._rows.all())
         return view
 
     def _per_joint(self, values: FloatArray) -> list[float]:
@@ -245,12 +318,12 @@ class TrackingAccumulator:
         return [float(v) for v in values]
 
     def motor_function_index(self) -> list[float]:
+        """P per joint (see :func:`motor_function_index`)."""
         v = self._view()
-        out = []
-        for sd, sa in zip(v.sum_d, v.sum_a, strict=True):
-            out.append(math.nan if self.count == 0 or sd == 0.0
-                       else 1.0 - abs(float(sd) - float(sa)) / float(sd))
-        return out
+        if self.count == 0:
+            return [math.nan] * self.n
+        return [_p_index(float(sd), float(sa), float(sad))
+                for sd, sa, sad in zip(v.sum_d, v.sum_a, v.sum_abs_d, strict=True)]
 
     def rom_max(self) -> list[float]:
         return self._per_joint(self._view().max_pos)
@@ -341,8 +414,8 @@ class _SignalSums:
         out.sum_sq, out.max_abs = self.sum_sq.copy(), self.max_abs.copy()
         return out
 
-    def fold(self, rows: list[FloatArray]) -> None:
-        x = np.array(rows)
+    def fold(self, x: FloatArray) -> None:
+        """Add a batch: (rows, n) samples."""
         ax = np.abs(x)
         self.sum += x.sum(axis=0)
         self.sum_abs += ax.sum(axis=0)
@@ -367,30 +440,36 @@ class SignalAccumulator:
         self.count = 0
         self._shape = (n,)
         self._sums = _SignalSums(n)
-        self._rows: list[FloatArray] = []
+        self._rows = _Pending(1)
 
     def update(self, x: FloatArray) -> None:
         if x.shape != self._shape:
             raise MetricInputError(f'a sample must have shape ({self.n},), got {x.shape}')
-        self._rows.append(x)
-        self.count += 1
-        if len(self._rows) >= self.BATCH:
-            self._sums.fold(self._rows)
-            self._rows = []
+        self.update_many(x[None, :])
+
+    def update_many(self, x: FloatArray) -> None:
+        """Many samples at once: a (samples, n) array; the same result as one by one."""
+        if x.ndim != 2 or x.shape[1] != self.n:
+            raise MetricInputError(f'samples must have shape (samples, {self.n}), got '
+                                   f'{x.shape}')
+        self._rows.add((x,))
+        self.count += int(x.shape[0])
+        while self._rows.rows >= self.BATCH:
+            self._sums.fold(self._rows.take(self.BATCH)[0])
 
     def clone(self) -> SignalAccumulator:
         """An independent copy (the pending sample arrays are shared: never mutated)."""
         out = SignalAccumulator(self.n)
         out.count = self.count
         out._sums = self._sums.copy()
-        out._rows = list(self._rows)
+        out._rows = self._rows.copy()
         return out
 
     def _view(self) -> _SignalSums:
-        if not self._rows:
+        if not self._rows.rows:
             return self._sums
         view = self._sums.copy()
-        view.fold(self._rows)
+        view.fold(self._rows.all()[0])
         return view
 
     def _per_channel(self, values: FloatArray) -> list[float]:
@@ -409,6 +488,89 @@ class SignalAccumulator:
 
     def mean_abs(self) -> list[float]:
         return self._per_channel(self._view().sum_abs / max(self.count, 1))
+
+
+# ------------------------------------------------------------------------------------------
+# Quality of a commanded effort (issue 16): is the command smooth or does it chatter?
+# ------------------------------------------------------------------------------------------
+
+SATURATION_FRACTION = 0.99
+"""A sample is *at the limit* when |effort| >= this fraction of the joint's effort limit."""
+
+SWING_FLOOR = 0.1
+"""Sign changes are counted among samples with |effort| above this fraction of the peak
+|effort| (smaller swings around zero are noise, as ``shared/tools/effort_check.py`` has it)."""
+
+EFFORT_BANDWIDTH = 10.0
+"""Hz: the therapy movements of the seeds are below a few Hz (seed 003's FINGER loop has an
+8 Hz bandwidth); effort variance above this is not the movement's."""
+
+CHATTER_SIGN_CHANGES = 20.0
+"""Sign changes per second above which a joint's command chatters (issue 16)."""
+
+CHATTER_SATURATED = 0.05
+"""Share of samples at the limit above which a joint's command chatters (issue 16)."""
+
+
+@dataclass(frozen=True)
+class EffortQuality:
+    """Smoothness figures of one joint's commanded effort over a stretch of samples.
+
+    ``saturated_share``: share of samples with |u| >= 0.99 x limit (1; NaN without a limit);
+    ``sign_changes_per_s``: sign changes of u among the samples above a tenth of the peak,
+    per second of the stretch (1/s); ``hf_power_share``: share of u's variance at
+    frequencies above ``bandwidth`` (1); ``peak``: max |u|; ``n`` samples; ``duration`` s.
+    """
+
+    saturated_share: float
+    sign_changes_per_s: float
+    hf_power_share: float
+    peak: float
+    n: int
+    duration: float
+
+    @property
+    def chatters(self) -> bool:
+        """More than 20 sign changes a second or more than 5 % of the samples at the limit
+        (issue 16's bounds; NaN figures never chatter)."""
+        return bool(self.sign_changes_per_s > CHATTER_SIGN_CHANGES
+                    or self.saturated_share > CHATTER_SATURATED)
+
+
+def effort_quality(t: ArrayLike, effort: ArrayLike, limit: float,
+                   bandwidth: float = EFFORT_BANDWIDTH) -> EffortQuality:
+    """Smoothness of a commanded effort ``effort(t)`` (one joint, N*m | N; t in s).
+
+    * at the limit: mean(|u| >= 0.99 ``limit``); NaN when the limit is unknown (NaN, <= 0);
+    * sign changes per second: the samples with |u| > max(0.1 peak, 1e-12) keep their sign;
+      changes of sign between consecutive kept samples, divided by t[-1] - t[0];
+    * high-frequency share: the mean is removed, the samples are taken as uniformly spaced
+      at the median step (a control loop's period; ticks lost on the way blur the spectrum
+      a little, they do not move power across the band), and the power of the FFT bins above
+      ``bandwidth`` is divided by the power of all bins but DC. A constant command has no
+      variance and gives 0; NaN when the sampling cannot resolve ``bandwidth`` (Nyquist at
+      or below it) or there are fewer than 2 samples.
+    """
+    tt, u = _pair(t, effort, 't', 'effort')
+    n = int(u.size)
+    au = np.abs(u)
+    peak = float(au.max())
+    sat = (float(np.mean(au >= SATURATION_FRACTION * limit))
+           if math.isfinite(limit) and limit > 0.0 else math.nan)
+    duration = float(tt[-1] - tt[0])
+    if n < 2 or not duration > 0.0:
+        return EffortQuality(sat, math.nan, math.nan, peak, n, max(duration, 0.0))
+    kept = np.sign(u[au > max(SWING_FLOOR * peak, 1e-12)])
+    changes = int(np.count_nonzero(kept[1:] != kept[:-1]))
+    dt = float(np.median(np.diff(tt)))
+    hf = math.nan
+    if dt > 0.0 and 0.5 / dt > bandwidth:
+        x = u - u.mean()
+        power = np.abs(np.fft.rfft(x)) ** 2
+        freq = np.fft.rfftfreq(n, dt)
+        total = float(power[1:].sum())
+        hf = float(power[freq > bandwidth].sum()) / total if total > 0.0 else 0.0
+    return EffortQuality(sat, changes / duration, hf, peak, n, duration)
 
 
 # ------------------------------------------------------------------------------------------
@@ -469,15 +631,21 @@ class AssistanceTracker:
 # Seed 003 ch. 2: success rate, effort, individuation
 # ------------------------------------------------------------------------------------------
 
-def success_rate(hits: Sequence[bool], window: int = SUCCESS_WINDOW) -> float:
+def _played(hit: object) -> bool:
+    """A note outcome that was judged: a NaN (an unjudged note) is not a note played."""
+    return not (isinstance(hit, float) and math.isnan(hit))
+
+
+def success_rate(hits: Sequence[bool | float], window: int = SUCCESS_WINDOW) -> float:
     """Fraction of hits among the last ``window`` notes (seed 003 ch. 2).
 
     Before ``window`` notes have been played the rate is over the notes so far (the window
-    is not padded with misses). NaN with no notes.
+    is not padded with misses). A NaN entry is a note without a judgement: it is neither a
+    hit nor a miss and takes no place in the window. NaN with no notes.
     """
     if window <= 0:
         raise MetricInputError(f'window must be >= 1 note, got {window}')
-    last = list(hits)[-window:]
+    last = [h for h in hits if _played(h)][-window:]
     if not last:
         return math.nan
     return sum(1 for h in last if h) / len(last)
@@ -493,9 +661,10 @@ class SuccessRateWindow:
         self._last: deque[bool] = deque(maxlen=window)
         self.count = 0
 
-    def add(self, hit: bool) -> float:
-        self._last.append(bool(hit))
-        self.count += 1
+    def add(self, hit: bool | float) -> float:
+        if _played(hit):
+            self._last.append(bool(hit))
+            self.count += 1
         return self.rate()
 
     def rate(self) -> float:
@@ -519,12 +688,13 @@ def individuation_ratio(wrong: float, right: float, min_force: float,
     the finger that should move, each already normalised by its isometric maximum (seed 003
     ch. 2). Returns NaN for the notes the seed excludes: wrong > ``ratio_limit`` x right
     (the subject tried the wrong note) or neither finger above ``min_force`` (no measurable
-    force: the note was missed entirely). 0 = perfect individuation.
+    force: the note was missed entirely; also a right finger with no force at all, so that
+    ``min_force = 0`` never divides by zero). 0 = perfect individuation.
     """
     if not (math.isfinite(wrong) and math.isfinite(right)):
         return math.nan
-    if wrong < min_force and right < min_force:
-        return math.nan
+    if right <= 0.0 or (wrong < min_force and right < min_force):
+        return math.nan      # the right finger applied no force: nothing to compare with
     if wrong > ratio_limit * right:
         return math.nan
     return wrong / right
@@ -583,7 +753,7 @@ class BoxStats:
 def box_stats(values: ArrayLike, whisker: float = 1.5) -> BoxStats:
     """Median, quartiles, whiskers and outliers of ``values`` (NaNs dropped).
 
-    ``sd`` is the sample standard deviation (n - 1); 0 for a single value.
+    ``sd`` is the sample standard deviation (n - 1); NaN for a single value (undefined).
     """
     a = np.asarray(values, dtype=np.float64).ravel()
     a = a[~np.isnan(a)]
@@ -593,11 +763,14 @@ def box_stats(values: ArrayLike, whisker: float = 1.5) -> BoxStats:
         raise MetricInputError('box statistics got an infinite value')
     q1, med, q3 = (float(v) for v in np.percentile(a, [25.0, 50.0, 75.0]))
     iqr = q3 - q1
-    lo_fence, hi_fence = q1 - whisker * iqr, q3 + whisker * iqr
+    # A few ulps of slack: values equal but for rounding (0.1 +- 1 ulp) interpolate to
+    # quartiles that round onto one number, and a zero-width box would hold none of them.
+    slack = 4.0 * float(np.spacing(max(abs(q1), abs(q3))))
+    lo_fence, hi_fence = q1 - whisker * iqr - slack, q3 + whisker * iqr + slack
     inside = a[(a >= lo_fence) & (a <= hi_fence)]
     outliers = tuple(float(v) for v in np.sort(a[(a < lo_fence) | (a > hi_fence)]))
     return BoxStats(n=int(a.size), mean=float(np.mean(a)),
-                    sd=float(np.std(a, ddof=1)) if a.size > 1 else 0.0,
+                    sd=float(np.std(a, ddof=1)) if a.size > 1 else math.nan,
                     median=med, q1=q1, q3=q3,
                     whisker_low=float(np.min(inside)), whisker_high=float(np.max(inside)),
                     minimum=float(np.min(a)), maximum=float(np.max(a)), outliers=outliers)

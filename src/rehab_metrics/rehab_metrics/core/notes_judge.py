@@ -13,14 +13,16 @@ Rules (seed 003 section 2.3.4 and Fig. 2.12; the thresholds are ours, the seed g
   ``time + hold + window``; the peak force of each finger is taken over
   ``[time - window, time + hold + window]`` in the flexion (positive) direction.
 * Blocked notes (the robot holds the finger) never count in the success rate; their peak
-  force / isometric maximum is the **effort**, and on single-finger blocked notes
-  wrong / right normalised peak force is the **individuation** (exclusions of
-  :func:`rehab_metrics.core.metrics.individuation_ratio`).
+  force / the subject's isometric maximum is the **effort**, and on single-finger blocked
+  notes wrong / right normalised peak force is the **individuation** (exclusions of
+  :func:`rehab_metrics.core.metrics.individuation_ratio`). The isometric maximum is the
+  subject's own, measured before the game (seed 003 ch. 2); it is an input
+  (``isometric_max``), with no default: without it effort and individuation are NaN.
 * The success rate is over the last 25 judged non-blocked notes.
 
 Defaults suit the FINGER curl coordinate (0..0.114 m) and the shipped song whose targets are
 on levels 0.02 m apart: tolerance 0.01 m (half a level), window +-0.25 s, neutral band
-0.02 m (below the lowest target 0.035 m minus the tolerance), isometric maximum 30 N.
+0.02 m (below the lowest target 0.035 m minus the tolerance).
 """
 
 from __future__ import annotations
@@ -66,7 +68,8 @@ class JudgeConfig:
     neutral_band: float = _p(0.02, 'distance to neutral that re-arms a finger', 'm',
                              (0.0, 1.0))  # type: ignore[assignment]
     isometric_max: tuple[float, ...] = _p(
-        (30.0, 30.0), 'isometric maximum force [index, middle]', 'N',
+        (), "the subject's isometric maximum force [index, middle] (one value: both), "
+        'measured before the game; empty = not known (effort and individuation NaN)', 'N',
         (1e-6, INF))  # type: ignore[assignment]
     min_force: float = _p(0.02, 'normalised force below which a finger applied no '
                           'measurable force', '1', (0.0, 1.0))  # type: ignore[assignment]
@@ -76,13 +79,17 @@ class JudgeConfig:
                              (1, 100000))  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
-        if len(self.isometric_max) not in (1, 2):
+        if len(self.isometric_max) not in (0, 1, 2):
             raise MetricInputError(
                 f'isometric_max needs 1 or 2 values [index, middle] N, got {self.isometric_max}')
-        if any(not v > 0.0 for v in self.isometric_max):
-            raise MetricInputError(f'isometric_max must be > 0 N, got {self.isometric_max}')
+        if any(not (v > 0.0 and math.isfinite(v)) for v in self.isometric_max):
+            raise MetricInputError(f'isometric_max must be finite and > 0 N, got '
+                                   f'{self.isometric_max}')
 
     def iso(self, finger: int) -> float:
+        """Isometric maximum of a finger (N); NaN when not known."""
+        if not self.isometric_max:
+            return math.nan
         return float(self.isometric_max[finger if len(self.isometric_max) == 2 else 0])
 
 
@@ -119,6 +126,7 @@ class NoteOutcome:
     individuation: float         # blocked single-finger: wrong / right; else NaN
     success_rate: float          # after this note, over the last non-blocked notes
     count: int                   # notes judged so far, this one included
+    isometric_max: tuple[float, float] = (math.nan, math.nan)  # N [index, middle] used
 
     def as_dict(self) -> dict[str, object]:
         return {'id': self.id, 'lane': int(self.lane), 'time': self.time,
@@ -126,7 +134,7 @@ class NoteOutcome:
                 'timing_error': self.timing_error, 'position_error': self.position_error,
                 'peak_force': list(self.peak_force), 'effort': self.effort,
                 'individuation': self.individuation, 'success_rate': self.success_rate,
-                'count': self.count}
+                'count': self.count, 'isometric_max': list(self.isometric_max)}
 
 
 @dataclass
@@ -211,11 +219,13 @@ class NoteJudge:
         fingers = s.lane.fingers()
         hit = (not s.blocked) and all(pend.reached[f] for f in fingers)
         worst = max(fingers, key=lambda f: pend.best[f])
-        norm = [pend.peak[f] / cfg.iso(f) for f in (0, 1)]
+        iso = (cfg.iso(0), cfg.iso(1))
+        norm = [pend.peak[f] / iso[f] for f in (0, 1)]
         effort = math.nan
         indiv = math.nan
         if s.blocked:
-            effort = float(np.mean([effort_ratio(pend.peak[f], cfg.iso(f)) for f in fingers]))
+            if all(math.isfinite(iso[f]) for f in fingers):
+                effort = float(np.mean([effort_ratio(pend.peak[f], iso[f]) for f in fingers]))
             if s.lane is not Lane.BOTH:
                 right = int(s.lane)
                 indiv = individuation_ratio(norm[1 - right], norm[right], cfg.min_force,
@@ -227,7 +237,7 @@ class NoteJudge:
             id=s.id, lane=s.lane, time=s.time, judged_at=t, hit=hit, blocked=s.blocked,
             timing_error=pend.best_time[worst], position_error=pend.best_err[worst],
             peak_force=(pend.peak[0], pend.peak[1]), effort=effort, individuation=indiv,
-            success_rate=rate, count=len(self.outcomes) + 1)
+            success_rate=rate, count=len(self.outcomes) + 1, isometric_max=iso)
         self.outcomes.append(out)
         return out
 
@@ -252,7 +262,10 @@ class NoteJudge:
 
 def note_summary(outcomes: Sequence[NoteOutcome], config: JudgeConfig) -> dict[str, float]:
     """Game numbers over ``outcomes``: success rate (last window and overall), hits, misses,
-    blocked notes, mean effort and the individuation of each finger (seed 003 ch. 2)."""
+    blocked notes, mean effort and the individuation of each finger (seed 003 ch. 2).
+
+    Forces are normalised by the isometric maximum each note was judged with
+    (``NoteOutcome.isometric_max``); ``config`` gives the success window and exclusions."""
     played = [o for o in outcomes if not o.blocked]
     blocked = [o for o in outcomes if o.blocked]
     out: dict[str, float] = {
@@ -267,7 +280,9 @@ def note_summary(outcomes: Sequence[NoteOutcome], config: JudgeConfig) -> dict[s
     efforts = [o.effort for o in blocked if math.isfinite(o.effort)]
     out['effort_mean'] = float(np.mean(efforts)) if efforts else math.nan
     for f, name in ((0, 'index'), (1, 'middle')):
-        pairs = [(o.peak_force[1 - f] / config.iso(1 - f), o.peak_force[f] / config.iso(f))
+        # each note normalised by the isometric maximum it was judged with
+        pairs = [(o.peak_force[1 - f] / o.isometric_max[1 - f],
+                  o.peak_force[f] / o.isometric_max[f])
                  for o in blocked if o.lane == Lane(f)]
         value, kept = individuation_summary(pairs, config.min_force, config.ratio_limit)
         out[f'individuation.{name}'] = value

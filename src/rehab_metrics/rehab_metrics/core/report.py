@@ -11,7 +11,10 @@ page with every plot embedded as a base64 PNG (matplotlib, Agg backend, no files
 * cycle-averaged angle and torque with +-1 SD bands against the reference (seed 004
   Fig. 9-12 style);
 * box plots of P, ROM, S, W over trials, one box per subject when several subjects are
-  present (seed 000 Fig. 13-16 style: median, quartiles, whiskers, + outliers).
+  present (seed 000 Fig. 13-16 style: median, quartiles, whiskers, + outliers);
+* the quality of the commanded effort per joint (share at the effort limit, sign changes
+  per second, share of variance above the movement's bandwidth), a joint whose command
+  chatters (more than 20 sign changes a second or 5 % of the time at the limit) flagged.
 """
 
 from __future__ import annotations
@@ -25,9 +28,10 @@ from typing import Any
 
 import numpy as np
 
-from rehab_metrics.core.metrics import box_stats
+from rehab_metrics.core.metrics import CHATTER_SATURATED, CHATTER_SIGN_CHANGES, box_stats
 
-__all__ = ['Figure', 'build_figures', 'render_html']
+__all__ = ['Figure', 'build_figures', 'chattering_joints', 'effort_quality_table',
+           'render_html']
 
 Progress = Callable[[str], None]
 
@@ -318,6 +322,57 @@ def _source_note(s: dict[str, Any]) -> str:
     return ''.join(parts)
 
 
+EFFORT_KEYS = (
+    ('effort_saturated_share.', 'at the limit', 100.0, '%'),
+    ('effort_sign_changes_per_s.', 'sign changes', 1.0, '/s'),
+    ('effort_hf_power_share.', 'variance above the band', 100.0, '%'),
+)
+
+
+def _effort_joints(metrics: dict[str, Any]) -> list[str]:
+    pre = 'effort_sign_changes_per_s.'
+    return [k[len(pre):] for k in metrics if k.startswith(pre)]
+
+
+def _chatters(metrics: dict[str, Any], joint: str) -> bool:
+    flips = metrics.get(f'effort_sign_changes_per_s.{joint}')
+    sat = metrics.get(f'effort_saturated_share.{joint}')
+    return bool((flips is not None and flips > CHATTER_SIGN_CHANGES)
+                or (sat is not None and sat > CHATTER_SATURATED))
+
+
+def chattering_joints(metrics: dict[str, Any]) -> list[str]:
+    """Joints of a metrics dict whose commanded effort chatters (issue 16's bounds: more
+    than 20 sign changes a second or more than 5 % of the samples at the limit)."""
+    return [j for j in _effort_joints(metrics) if _chatters(metrics, j)]
+
+
+def effort_quality_table(s: dict[str, Any]) -> str:
+    """Per joint and scope (session, each trial): share of the commanded effort at the
+    robot's limit, its sign changes per second and its variance above the movement's
+    bandwidth; a chattering joint's row is flagged."""
+    scopes = [('session', (s.get('session') or {}).get('metrics') or {})]
+    scopes += [(f'trial {tr["index"]}', tr.get('metrics') or {}) for tr in s.get('trials') or []]
+    rows = []
+    for label, m in scopes:
+        for joint in _effort_joints(m):
+            flag = _chatters(m, joint)
+            cells = ''.join(
+                f'<td class="n">{_fmt(None if m.get(key + joint) is None else m[key + joint] * k)}'
+                f'</td>' for key, _, k, _unit in EFFORT_KEYS)
+            verdict = ('<td class="warn"><b>chatters</b></td>' if flag else '<td>smooth</td>')
+            rows.append(f'<tr><td>{html.escape(label)}</td><td>{html.escape(joint)}</td>{cells}'
+                        f'{verdict}</tr>')
+    if not rows:
+        return "<p>No effort_command recorded: the command's quality is not known.</p>"
+    head = ''.join(f'<th>{html.escape(name)} [{unit}]</th>' for _, name, _, unit in EFFORT_KEYS)
+    return (f'<table><tr><th>scope</th><th>joint</th>{head}<th>command</th></tr>'
+            + ''.join(rows) + '</table><p><small>Commanded effort (effort_command) against the '
+            f"robot's effort limit; a joint chatters above {CHATTER_SIGN_CHANGES:g} sign "
+            f'changes/s or {100 * CHATTER_SATURATED:g} % of the samples at the limit. Sign '
+            'changes count swings above a tenth of the peak.</small></p>')
+
+
 STYLE = """
 body { font-family: sans-serif; margin: 2em; max-width: 1200px; color: #222; }
 h1 { font-size: 1.5em; } h2 { border-bottom: 1px solid #ccc; padding-bottom: .2em; }
@@ -342,10 +397,16 @@ def render_html(summaries: Sequence[dict[str, Any]], figures: Sequence[Figure],
                      f'subject <b>{html.escape(str(s.get("subject_id", "") or "-"))}</b>, '
                      f'joints {html.escape(", ".join(s.get("joints", [])))}</p>')
         parts.append(_source_note(s))
+        bad = chattering_joints((s.get('session') or {}).get('metrics') or {})
+        if bad:
+            parts.append('<p class="warn">The commanded effort chatters on '
+                         + html.escape(', '.join(bad)) + ' (see Effort quality).</p>')
         parts.append('<h3>Session metrics</h3>')
         parts.append(_metrics_table(sess['metrics'], sess['units']))
         parts.append('<h3>Per trial</h3>')
         parts.append(_trials_table(s))
+        parts.append('<h3>Effort quality</h3>')
+        parts.append(effort_quality_table(s))
     section = None
     for f in figures:
         if f.section != section:

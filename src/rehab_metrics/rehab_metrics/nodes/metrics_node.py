@@ -1,8 +1,9 @@
 """metrics_node: the session's metrics, live, from the same SessionAnalyzer as rehab-analyze.
 
 Subscribes ``robot_state``, ``target``, ``notes``, ``supervisor/state``,
-``controller/status``; every message goes to :class:`SessionAnalyzer` with the node clock's
-time (sim time under ``use_sim_time``), which only uses it for messages without a stamp.
+``controller/status`` and ``effort_command`` (the command's quality per joint); every
+message goes to :class:`SessionAnalyzer` with the node clock's time (sim time under
+``use_sim_time``), which only uses it for messages without a stamp.
 
 Publishes ``metrics`` (rehab_interfaces/Metrics): scope PERIODIC every ``period`` seconds
 of the node clock, TRIAL / CYCLE / NOTE when the analyzer completes one; ``note_result``
@@ -18,6 +19,7 @@ Parameters: the fields of :class:`AnalyzerConfig` and of :class:`JudgeConfig` (p
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Callable
 from typing import Any
 
@@ -26,6 +28,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from rehab_interfaces.msg import (
     ControllerStatus,
+    EffortCommand,
     Metrics,
     NoteArray,
     NoteResult,
@@ -38,11 +41,16 @@ from rehab_metrics import convert
 from rehab_metrics.core.notes_judge import JudgeConfig
 from rehab_metrics.core.session import AnalyzerConfig, Record, Scope, SessionAnalyzer
 from rehab_metrics.errors import MetricInputError
+from rehab_metrics.live_decode import LiveBatch
 from rehab_sim import contract
-from rehab_sim.ros_util import StartupError, declare_config, run_node
+from rehab_sim.ros_util import ProgressReporter, StartupError, declare_config, run_node
 
 #: Subscription depth of the per-tick topics: a 1 kHz stream may burst while a service runs.
 DEPTH = 1000
+#: A batch of raw messages is analysed once it holds this many messages...
+FLUSH_MESSAGES = 100
+#: ... or this long after the last batch (wall time, s).
+FLUSH_PERIOD = 0.02
 
 
 def _observer_qos() -> QoSProfile:
@@ -80,35 +88,58 @@ class MetricsNode(Node):
             (NoteArray, contract.NOTES, contract.status_qos(100)),
             (SessionState, contract.SUPERVISOR_STATE, contract.latched_qos()),
             (ControllerStatus, contract.CONTROLLER_STATUS, contract.status_qos(DEPTH)),
+            (EffortCommand, contract.EFFORT_COMMAND, _observer_qos()),
         ]
-        for msg_type, topic, qos in subs:
-            self.create_subscription(msg_type, topic, self._callback(topic), qos)
+        # Raw subscriptions, decoded in batches (live_decode.py): no Python message object
+        # per 1 kHz message; a batch goes to the analyzer every FLUSH_MESSAGES messages or
+        # FLUSH_PERIOD of wall time, whichever comes first, in arrival order.
+        self.batch = LiveBatch([t for _, t, _ in subs],
+                               [f'{c.__module__.split(".")[0]}/msg/{c.__name__}'
+                                for c, _, _ in subs])
+        self._stamps: list[int] = []
+        for i, (msg_type, topic, qos) in enumerate(subs):
+            self.create_subscription(msg_type, topic, self._callback(i), qos, raw=True)
+        self._progress = ProgressReporter(self)   # lock-step flow control
         self.create_service(Summary, 'summary', self._on_summary)
         self.create_timer(period, self._on_timer)
+        self.create_timer(FLUSH_PERIOD, self.flush)
         self.get_logger().info('metrics node ready')
 
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds * 1e-9
+    def _callback(self, topic_id: int) -> Callable[[bytes], None]:
+        state = topic_id == 0   # robot_state: its stamp is the progress of this observer
 
-    def _callback(self, topic: str) -> Callable[[Any], None]:
-        def on_message(msg: Any) -> None:
-            self._on_message(topic, msg)
+        def on_message(data: bytes) -> None:
+            self.batch.add(topic_id, data)
+            if state and data[:2] == b'\x00\x01':
+                # Little-endian CDR: the header stamp (int32 sec, uint32 nanosec) comes first.
+                sec, nsec = struct.unpack_from('<iI', data, 4)
+                self._stamps.append(sec * 1_000_000_000 + nsec)
+            if len(self.batch) >= FLUSH_MESSAGES:
+                self.flush()
         return on_message
 
-    def _on_message(self, topic: str, msg: Any) -> None:
-        rejected = sum(self.analyzer.rejected.values())
-        try:
-            records = self.analyzer.feed(topic, self._now(), msg)
-        except Exception as exc:  # noqa: BLE001 - one bad event must not end the node
-            self._errors += 1
-            self.get_logger().error(f'{topic}: analysis failed: {exc}',
-                                    throttle_duration_sec=5.0)
+    def flush(self) -> None:
+        """Decode and analyse what has arrived, publish what it completes."""
+        if not len(self.batch):
             return
-        if sum(self.analyzer.rejected.values()) > rejected:
+        analyzer = self.analyzer
+        rejected = sum(analyzer.rejected.values())
+        try:
+            records = analyzer.feed_parsed(self.batch.take())
+        except Exception as exc:  # noqa: BLE001 - one bad batch must not end the node
+            self._errors += 1
+            self.get_logger().error(f'analysis failed: {exc}', throttle_duration_sec=5.0)
+            records = []
+        for error in self.batch.errors():
+            self.get_logger().warning(error, throttle_duration_sec=5.0)
+        if sum(analyzer.rejected.values()) > rejected:
             self.get_logger().warning(
-                f'rejected malformed message(s): {self.analyzer.reject_examples[-1]} '
-                f'(total {sum(self.analyzer.rejected.values())})', throttle_duration_sec=5.0)
+                f'rejected malformed message(s): {analyzer.reject_examples[-1]} '
+                f'(total {sum(analyzer.rejected.values())})', throttle_duration_sec=5.0)
         self._publish(records)
+        for stamp in self._stamps:
+            self._progress.processed(stamp)
+        self._stamps = []
 
     def _publish(self, records: list[Record]) -> None:
         for rec in records:
@@ -117,12 +148,14 @@ class MetricsNode(Node):
                 self.pub_notes.publish(convert.outcome_to_note_result(rec.note))
 
     def _on_timer(self) -> None:
+        self.flush()
         if self.analyzer.finished or not self.analyzer.names:
             return
         self.pub_metrics.publish(convert.record_to_metrics(self.analyzer.snapshot()))
 
     def _on_summary(self, request: Summary.Request, response: Summary.Response
                     ) -> Summary.Response:
+        self.flush()
         try:
             summary = self.analyzer.summary()
         except Exception as exc:  # noqa: BLE001 - answer with the reason instead of dying

@@ -24,6 +24,7 @@ from __future__ import annotations
 import fnmatch
 import importlib
 import json
+import struct
 import sys
 import time
 from collections.abc import Callable
@@ -37,7 +38,8 @@ from std_srvs.srv import Trigger
 
 from rehab_metrics.core.bag import BagError, BagWriter, Compression, format_qos_profiles
 from rehab_sim import contract
-from rehab_sim.ros_util import StartupError, declare_config, run_node
+from rehab_sim.core.pseudonym import check_pseudonym
+from rehab_sim.ros_util import ProgressReporter, StartupError, declare_config, run_node
 
 #: Topics never recorded automatically (ROS infrastructure, not session data).
 EXCLUDED = frozenset({'/rosout', '/parameter_events'})
@@ -95,6 +97,8 @@ class RecorderConfig:
             raise ValueError(f'parameters is not valid JSON: {exc}') from None
         if not isinstance(params, dict):
             raise ValueError('parameters must be a JSON object')
+        if self.subject_id:   # it goes into the bag's metadata: a pseudonym only
+            check_pseudonym(self.subject_id)
 
 
 def message_class(msgtype: str) -> Any:
@@ -168,6 +172,9 @@ class RecorderNode(Node):
         # answer before this node had closed the bag (issue #6: a truncated last record).
         self.create_service(Trigger, '~/split', self._on_split)
         self.create_service(Trigger, '~/stop', self._on_stop)
+        # Lock-step flow control: how far the recording of robot_state has got.
+        self._progress = ProgressReporter(self)
+        self._state_topic = prefix + contract.ROBOT_STATE
         self._discovery = self.create_timer(cfg.discovery_period, self._discover)
         self._ticker = self.create_timer(min(0.05, cfg.chunk_max_duration / 4), self._tick)
         self._status = self.create_timer(cfg.status_period, self._publish_status)
@@ -226,6 +233,10 @@ class RecorderNode(Node):
         writer = self.writer
         if writer is not None:
             writer.write(topic, time.time_ns(), data)
+            if topic == self._state_topic and data[:2] == b'\x00\x01':
+                # Little-endian CDR: the header stamp (int32 sec, uint32 nanosec) comes first.
+                sec, nsec = struct.unpack_from('<iI', data, 4)
+                self._progress.processed(sec * 1_000_000_000 + nsec)
             if writer.error is not None and not self._error_reported:
                 self._error_reported = True
                 self.get_logger().error(writer.error)

@@ -42,6 +42,7 @@ FloatArray = npt.NDArray[np.float64]
 
 __all__ = [
     'KinematicsError',
+    'solve2',
     'ParallelGeometry',
     'PlanarArmParams',
     'WORKSPACE_CENTRE',
@@ -81,6 +82,22 @@ def planar_jacobian(q: FloatArray, l1: float, l2: float) -> FloatArray:
     s12, c12 = math.sin(q1 + q2), math.cos(q1 + q2)
     return np.array([[-l1 * s1 - l2 * s12, -l2 * s12],
                      [l1 * c1 + l2 * c12, l2 * c12]])
+
+
+def solve2(a: FloatArray, b: FloatArray) -> FloatArray:
+    """x with a x = b for a 2 x 2 ``a`` by Cramer's rule (a tenth of np.linalg.solve's cost on
+    this size: the planar arm solves three a tick at 1 kHz).
+
+    Raises:
+        KinematicsError: ``a`` is singular (the arm stretched straight or folded).
+    """
+    a00, a01 = float(a[0, 0]), float(a[0, 1])
+    a10, a11 = float(a[1, 0]), float(a[1, 1])
+    det = a00 * a11 - a01 * a10
+    if abs(det) < 1e-12 or not math.isfinite(det):
+        raise KinematicsError(f'singular 2 x 2 matrix (det {det:.3g})')
+    b0, b1 = float(b[0]), float(b[1])
+    return np.array([(a11 * b0 - a01 * b1) / det, (a00 * b1 - a10 * b0) / det])
 
 
 def planar_jacobian_dot(q: FloatArray, qd: FloatArray, l1: float, l2: float) -> FloatArray:

@@ -199,14 +199,15 @@ def _build() -> dict[str, RobotSpec]:
                 JointSpec('elbow', 'revolute', 0.0, 2.09, 1.2, 4.0, 1.0),
             ),
             control_rate=1000.0,
-            physics_dt=0.0005,
+            physics_dt=0.001,
             model_file=m / 'elbow.xml',
             task_names=(),
             sensor_names=('load_cell',),
             default_controller='free_regressor',
             description=(
                 'Seed 000 1-DOF rotary impedance actuator: link 2l = 0.30 m (l = 0.15 m), '
-                'arm + robot weight G = 1.5 N at l, I_R = 0.01 kg*m^2 (armature), '
+                'arm + robot weight G = 1.5 N at l, I_R = 0.2 kg*m^2 (armature; '
+                "K dt / I_R = 0.5 at 1 kHz for the seed's K = 100), "
                 'B_R = 0.02 N*m*s/rad; tip load cell f_e = tau_int / (2 l).'),
         ),
         RobotSpec(
@@ -240,7 +241,7 @@ def _build() -> dict[str, RobotSpec]:
                 JointSpec('middle', 'prismatic', 0.0, 0.114, 26.75, 1.5, 1.0, 91.9),
             ),
             control_rate=1000.0,
-            physics_dt=0.0005,
+            physics_dt=0.001,
             model_file=m / 'finger.xml',
             task_names=(),
             sensor_names=('index_force', 'middle_force'),
@@ -259,7 +260,7 @@ def _build() -> dict[str, RobotSpec]:
                 JointSpec('elbow', 'revolute', 0.0, _deg(160.0), 20.0, 6.0, 1.0),
             ),
             control_rate=1000.0,
-            physics_dt=0.0005,
+            physics_dt=0.001,
             model_file=m / 'planar_arm.xml',
             task_names=('x', 'y'),
             sensor_names=('hand_fx', 'hand_fy'),

@@ -7,12 +7,17 @@ One control tick (``Simulator.step``), period ``1 / control_rate``, ``substeps``
 steps of ``physics_dt``:
 
 1. choose the effort source, in order of precedence:
-   fault -> zero effort (torque off); e-stop -> safe damping; last command rejected -> safe
-   damping; no accepted command, or the last one older than ``watchdog_timeout`` -> safe
-   damping (watchdog; reported also while a rejection holds safe damping); otherwise hold
+   fault -> zero effort (torque off); e-stop -> the safe stop; last command rejected -> the
+   safe stop; no accepted command, or the last one older than ``watchdog_timeout`` -> the
+   safe stop (watchdog; reported also while a rejection holds the stop); otherwise hold
    the last accepted command.
-   Safe damping is ``tau = -b q'`` with ``b = safe_damping_gain * effort_limit /
-   velocity_limit`` per joint, clipped at the effort limit.
+   The safe stop (:class:`rehab_sim.core.driver_rules.StopHold`) brakes the limb to rest
+   without letting it fall and then holds it where it came to rest: gravity and the
+   model's other bias forces (MuJoCo ``qfrc_bias`` net of the model's own gravity
+   compensation, mapped to joint space) plus a braking damping, then a PID on the rest
+   posture; gains sized from the joint-space inertia at the stop's start and the control
+   period, clipped at the effort limit. One stop runs while the source stays safe (an
+   e-stop during a watchdog stop continues it); it restarts after any other source.
 2. every physics step apply the driver's limits to that effort (:meth:`Simulator.limit`):
 
    * **effort**: clipped to +-``effort_limit`` (the MJCF actuators clip again);
@@ -25,7 +30,8 @@ steps of ``physics_dt``:
      end stop, ``solreflimit`` 4 ms) - the mechanical stop of a real robot.
 
    Any of these raises ``STATUS_LIMIT`` for the tick.
-3. add the virtual patient's effort and the disturbances as ``qfrc_applied`` and step MuJoCo.
+3. add the virtual patient's effort (computed once per control tick from the tick's state and
+   held over its physics steps) and the disturbances as ``qfrc_applied`` and step MuJoCo.
    A non-finite state or a MuJoCo instability warning latches ``STATUS_FAULT``: the last
    finite configuration is restored at rest and the effort is zero until ``reset``.
 
@@ -54,7 +60,6 @@ or older than ``watchdog_timeout``.
 
 from __future__ import annotations
 
-import enum
 import math
 import string
 from collections.abc import Callable, Mapping, Sequence
@@ -66,6 +71,14 @@ import numpy.typing as npt
 
 from rehab_sim.core import kinematics as kin
 from rehab_sim.core.disturbances import Disturbance, DisturbanceSet, parse_disturbances
+from rehab_sim.core.driver_rules import (
+    CommandGate,
+    DriverLimits,
+    EffortSource,
+    RejectReason,
+    Status,
+    StopHold,
+)
 from rehab_sim.core.patient import LimbModel, PatientProfile, VirtualPatient
 from rehab_sim.core.robots import RobotSpec, get_robot
 
@@ -94,26 +107,8 @@ class SimError(RuntimeError):
     """The simulation cannot continue (e.g. a model that fails to compile)."""
 
 
-class Status(enum.IntFlag):
-    """RobotState.STATUS_* bits (values equal to the message constants)."""
-
-    OK = 0
-    WATCHDOG = 1
-    LIMIT = 2
-    ESTOP = 4
-    REJECTED_COMMAND = 8
-    FAULT = 16
-    LOCKSTEP_MISS = 32
-
-
-class RejectReason(enum.Enum):
-    """Why a command was rejected (never reaches the physics)."""
-
-    NAMES = 'joint names do not match the robot'
-    LENGTH = 'effort length does not match the joint names'
-    NON_FINITE = 'effort is NaN or infinite'
-    STALE = 'tick is not newer than the last accepted command or older than the watchdog'
-    FUTURE = 'tick is ahead of the last published state'
+# Status and RejectReason live in core.driver_rules (shared with the hardware drivers)
+# and are re-exported here.
 
 
 @dataclass(frozen=True)
@@ -121,9 +116,11 @@ class SimConfig:
     """Driver rules and measurement settings of the simulator (see the module docstring).
 
     Attributes:
-        watchdog_timeout: s without a fresh command before safe damping.
+        watchdog_timeout: s without a fresh command before the safe stop.
         safe_damping_gain: b = gain * effort_limit / velocity_limit (1: full effort at the
-            velocity limit).
+            velocity limit) of :meth:`Simulator.safe_effort`, the pure damping ``-b q'``
+            (the CANopen driver's stop damps with it before its hold); the simulator's own
+            stop holds the limb (:class:`rehab_sim.core.driver_rules.StopHold`).
         velocity_damping_gain: damping of the excess above the velocity limit, same scale.
         soft_limit_margin: soft position zone as a fraction of each joint's range.
         force_noise: standard deviation of the raw sensor noise, N | N*m.
@@ -472,9 +469,9 @@ class _PlanarArmPlant(_Plant):
                     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         q = kin.planar_ik(x, self.p.l1, self.p.l2)
         jac = kin.planar_jacobian(q, self.p.l1, self.p.l2)
-        qd: FloatArray = np.asarray(np.linalg.solve(jac, xd), dtype=np.float64)
+        qd = kin.solve2(jac, xd)
         jdot = kin.planar_jacobian_dot(q, qd, self.p.l1, self.p.l2)
-        qdd: FloatArray = np.asarray(np.linalg.solve(jac, xdd - jdot @ qd), dtype=np.float64)
+        qdd = kin.solve2(jac, xdd - jdot @ qd)
         return q, qd, qdd
 
     def task_map(self) -> Callable[[FloatArray], FloatArray] | None:
@@ -482,7 +479,15 @@ class _PlanarArmPlant(_Plant):
         return lambda q: kin.planar_fk(q, p.l1, p.l2)
 
     def sensors(self, tau_h: FloatArray, noise: FloatArray) -> tuple[FloatArray, FloatArray]:
-        f = np.linalg.solve(self._jac.T, tau_h) + noise   # hand force, N
+        try:
+            f = kin.solve2(self._jac.T, tau_h)   # hand force, N
+        except kin.KinematicsError:
+            # The arm stretched straight or folded: the force along it does not show in the
+            # joint torques; the sensor reads the smallest force that gives them.
+            jt = self._jac.T
+            f = (np.linalg.pinv(jt) @ tau_h if np.isfinite(jt).all() and
+                 np.isfinite(tau_h).all() else np.zeros(2))
+        f = f + noise
         return f, self._jac.T @ f
 
 
@@ -598,17 +603,15 @@ class Simulator:
         n = self.robot.n_joints
         self.n = n
         self._names = list(self.robot.joint_names)
-        self._lim = self.robot.effort_limit
-        self._vlim = self.robot.velocity_limit
         self._lower, self._upper = self.robot.lower, self.robot.upper
-        self._margin = self.config.soft_limit_margin * (self._upper - self._lower)
-        self._inv_margin = np.where(self._margin > 0.0, 1.0 / np.maximum(self._margin, 1e-300),
-                                    0.0)
-        scale = self._lim / self._vlim
-        self._b_safe = self.config.safe_damping_gain * scale
-        self._b_vel = self.config.velocity_damping_gain * scale
+        self._rules = DriverLimits(self.robot, self.config.safe_damping_gain,
+                                   self.config.velocity_damping_gain,
+                                   self.config.soft_limit_margin)
         self._dt = self.robot.control_dt
-        self._age_limit = self.config.watchdog_timeout
+        self._gate = CommandGate(self._names, self._dt, self.config.watchdog_timeout)
+        self._stop = StopHold(self.robot, self._dt)
+        self._stop_t0 = 0.0
+        self._eye = np.eye(n)
         self._kt = np.array([j.torque_constant for j in self.robot.joints])
         self._has_current = bool(np.all(np.isfinite(self._kt)))
         if self.config.initial_position:
@@ -638,7 +641,7 @@ class Simulator:
     def make_patient(self, profile: PatientProfile, seed: int) -> VirtualPatient:
         """A virtual patient sized for this robot's DOFs, stepped at physics rate."""
         limb = default_limb_model(self.robot, self.lengths)
-        return VirtualPatient(profile, len(self.plant.dof_names), self.robot.physics_dt, seed,
+        return VirtualPatient(profile, len(self.plant.dof_names), self._dt, seed,
                               self.plant.dof_kinds, self.plant.dof_flexion.tolist(), limb,
                               task_map=self.plant.task_map())
 
@@ -648,9 +651,9 @@ class Simulator:
         if patient.n_joints != len(self.plant.dof_names):
             raise SimConfigError(f'patient has {patient.n_joints} joints, robot '
                                  f'{self.robot.name!r} needs {len(self.plant.dof_names)}')
-        if abs(patient.dt - self.robot.physics_dt) > 1e-15:
-            raise SimConfigError(f'patient dt {patient.dt} s != physics_dt '
-                                 f'{self.robot.physics_dt} s')
+        if abs(patient.dt - self._dt) > 1e-15:
+            raise SimConfigError(f'patient dt {patient.dt} s != the control period '
+                                 f'{self._dt} s')
 
     def set_patient(self, patient: VirtualPatient | None) -> None:
         """Replace the person (takes effect on the next physics step; patient is reset)."""
@@ -673,15 +676,10 @@ class Simulator:
         mujoco.mj_forward(self.model, self.data)
         self._good_qpos = self.data.qpos.copy()
         self.tick = 0
-        self._last_cmd_tick = -1
-        self._cmd = np.zeros(self.n)
-        self._has_cmd = False
-        self._rejected_latch = False
+        self._gate.reset()
+        self._stop.reset()
         self._fault = False
         self._fault_reason = ''
-        self._in_watchdog = True
-        self.commands_rejected = 0
-        self.watchdog_trips = 0
         self.deadline_misses = 0
         self._rng = np.random.default_rng(self.config.noise_seed)
         self.disturbances.clear()
@@ -704,33 +702,17 @@ class Simulator:
         """Validate a command for the tick ``tick``; None if accepted, else the reason.
 
         A rejected command is counted, never reaches the physics, and puts the driver in
-        safe damping (``STATUS_REJECTED_COMMAND``) until the next accepted command.
+        the safe stop (``STATUS_REJECTED_COMMAND``) until the next accepted command.
         """
-        reason = self._validate(tick, names, effort)
-        if reason is not None:
-            self.commands_rejected += 1
-            self._rejected_latch = True
-            return reason
-        self._cmd = np.asarray(effort, dtype=np.float64).copy()
-        self._last_cmd_tick = int(tick)
-        self._has_cmd = True
-        self._rejected_latch = False
-        return None
+        return self._gate.submit(tick, names, effort, self.tick)
 
-    def _validate(self, tick: int, names: Sequence[str],
-                  effort: Sequence[float]) -> RejectReason | None:
-        if list(names) != self._names:
-            return RejectReason.NAMES
-        if len(effort) != self.n:
-            return RejectReason.LENGTH
-        e = np.asarray(effort, dtype=np.float64)
-        if not np.all(np.isfinite(e)):
-            return RejectReason.NON_FINITE
-        if tick > self.tick:
-            return RejectReason.FUTURE
-        if tick <= self._last_cmd_tick or (self.tick - tick) * self._dt > self._age_limit:
-            return RejectReason.STALE
-        return None
+    @property
+    def commands_rejected(self) -> int:
+        return self._gate.commands_rejected
+
+    @property
+    def watchdog_trips(self) -> int:
+        return self._gate.watchdog_trips
 
     def set_target(self, position: Sequence[float], velocity: Sequence[float] = (),
                    acceleration: Sequence[float] = (), task_space: bool = False) -> None:
@@ -744,7 +726,7 @@ class Simulator:
         for label, v in (('position', position), ('velocity', velocity),
                          ('acceleration', acceleration)):
             a = np.asarray(v, dtype=np.float64) if len(v) else np.zeros(size)
-            if a.shape != (size,) or not np.all(np.isfinite(a)):
+            if a.shape != (size,) or not np.isfinite(a).all():
                 raise SimConfigError(f'target {label} must be {size} finite values, got '
                                      f'{list(a)}')
             arrays.append(a)
@@ -782,10 +764,10 @@ class Simulator:
         if not math.isfinite(elapsed) or elapsed < -1e-9:
             raise SimConfigError(f'noise origin {origin} s is after the current sim time '
                                  f'{self.state.time} s')
-        self.patient.restart_noise(int(round(max(elapsed, 0.0) / self.robot.physics_dt)))
+        self.patient.restart_noise(int(round(max(elapsed, 0.0) / self._dt)))
 
     def set_estop(self, active: bool) -> None:
-        """E-stop from the supervisor: safe damping while active (safety in depth)."""
+        """E-stop from the supervisor: the safe stop while active (safety in depth)."""
         self._estop = bool(active)
 
     @property
@@ -802,29 +784,41 @@ class Simulator:
 
     # -- physics ---------------------------------------------------------------------------
     def safe_effort(self, qd: FloatArray) -> FloatArray:
-        """Safe damping torque -b q', clipped at the effort limit."""
-        return np.clip(-self._b_safe * qd, -self._lim, self._lim)
+        """Pure safe damping -b q', clipped at the effort limit (not the simulator's stop,
+        which holds the limb: :meth:`stop_effort`)."""
+        return self._rules.safe_effort(qd)
+
+    def stop_bias(self) -> FloatArray:
+        """The joint effort that holds the robot still against the model's bias forces
+        (gravity, Coriolis; MuJoCo ``qfrc_bias`` of the last physics step, net of the
+        model's own gravity compensation), what the driver knows of its load."""
+        d, dadr = self.data, self.plant.dadr
+        return np.asarray(self.plant.dof_to_joint(d.qfrc_bias[dadr] - d.qfrc_gravcomp[dadr]),
+                          dtype=np.float64)
+
+    def joint_inertia(self) -> FloatArray:
+        """Per joint, the inertia an effort on that joint alone meets with the other joints
+        free, ``1 / (E^T M^-1 E)_ii`` (M the MuJoCo mass matrix of the robot's DOFs, E the
+        joint effort -> DOF force map) at the last physics step: the smallest inertia the
+        joint can show, which sizes the stop's gains conservatively."""
+        m, d, dadr = self.model, self.data, self.plant.dadr
+        full = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, full)
+        minv = np.linalg.inv(full[np.ix_(dadr, dadr)])
+        e = np.column_stack([self.plant.effort_to_dof(col) for col in self._eye])
+        return np.asarray(1.0 / np.diag(e.T @ minv @ e), dtype=np.float64)
+
+    def stop_effort(self, q: FloatArray, qd: FloatArray, t: float) -> FloatArray:
+        """The safe stop's effort at sim time ``t`` (starts a stop if none runs)."""
+        bias = self.stop_bias()
+        if not self._stop.active:
+            self._stop_t0 = t
+            self._stop.start(q, qd, self.joint_inertia(), bias)
+        return self._stop.effort(q, qd, t - self._stop_t0, bias)
 
     def limit(self, tau: FloatArray, q: FloatArray, qd: FloatArray) -> tuple[FloatArray, bool]:
         """Apply the driver's effort / velocity / soft-position limits (module docstring)."""
-        lim = self._lim
-        out = np.minimum(np.maximum(tau, -lim), lim)
-        limited = bool((out != tau).any())
-        over = np.abs(qd) > self._vlim
-        if over.any():
-            excess = qd - np.minimum(np.maximum(qd, -self._vlim), self._vlim)
-            out = np.where(over & (out * qd > 0.0), 0.0, out) - self._b_vel * excess
-            limited = True
-        room = np.where(out > 0.0, self._upper - q, q - self._lower)
-        zone = room < self._margin
-        if zone.any():
-            scale = np.where(zone, np.minimum(np.maximum(room * self._inv_margin, 0.0), 1.0),
-                             1.0)
-            scaled = out * scale
-            if (scaled != out).any():
-                limited = True
-            out = scaled
-        return np.minimum(np.maximum(out, -lim), lim), limited
+        return self._rules.limit(tau, q, qd)
 
     def step(self, missed: bool = False, command_age: float | None = None) -> SimState:
         """Advance one control tick (``substeps`` physics steps) and return the new state.
@@ -840,37 +834,18 @@ class Simulator:
         if missed:
             self.deadline_misses += 1
             status |= Status.LOCKSTEP_MISS
-        age = ((self.tick - self._last_cmd_tick) * self._dt if command_age is None
-               else float(command_age))
-        stale = not self._has_cmd or age > self._age_limit
-        if self._fault:
-            mode = 'off'
-            status |= Status.FAULT
-        elif self._estop:
-            mode = 'safe'
-            status |= Status.ESTOP
-        elif self._rejected_latch or stale:
-            # Both give safe damping; both are reported. A rejection latch must not hide
-            # the watchdog: once no command has been accepted for watchdog_timeout (e.g. a
-            # lagging controller whose last, stale command was rejected, then died), the
-            # state says so.
-            mode = 'safe'
-            if self._rejected_latch:
-                status |= Status.REJECTED_COMMAND
-            if stale:
-                status |= Status.WATCHDOG
-        else:
-            mode = 'cmd'
-        watchdog_now = bool(status & Status.WATCHDOG)
-        if watchdog_now and not self._in_watchdog and self._has_cmd:
-            self.watchdog_trips += 1
-        self._in_watchdog = watchdog_now
+        source, bits = self._gate.select(self.tick, command_age, self._estop, self._fault)
+        status |= bits
+        mode = source.value
+        if source is not EffortSource.SAFE and self._stop.active:
+            self._stop.reset()   # the next stop holds where it begins
 
         m, d, plant = self.model, self.data, self.plant
         limited = False
         t0 = self.tick * self._dt
         sub_dt = self.robot.physics_dt
         tgt = self._target
+        tau_h: FloatArray | None = None
         for s in range(self.robot.substeps):
             t = t0 + s * sub_dt
             x = d.qpos[plant.qadr]
@@ -878,27 +853,31 @@ class Simulator:
             plant.update(x, xd)
             q, qd = plant.joint_state(x, xd)
             if mode == 'cmd':
-                tau, lim = self.limit(self._cmd, q, qd)
+                tau, lim = self.limit(self._gate.command, q, qd)
                 limited |= lim
             elif mode == 'safe':
-                tau = self.safe_effort(qd)
+                tau = self.stop_effort(q, qd, t)
             else:
                 tau = np.zeros(self.n)
             dist = self.disturbances.effort(t, qd)
             f_robot = plant.effort_to_dof(tau)
-            if self.patient is not None:
-                try:
-                    tau_h = self.patient.step(t, x.copy(), xd.copy(), tgt.position,
-                                              tgt.velocity, tgt.acceleration, f_robot)
-                except ValueError as exc:
-                    self._set_fault(f'virtual patient: {exc}')
-                    mode = 'off'   # torque off for the rest of the tick too
+            if tau_h is None:
+                # The person acts once per control tick, from the tick's state, and the
+                # effort holds over its physics steps: human motor output is band-limited
+                # far below the control rate, the robot's limits above stay per step.
+                if self.patient is not None:
+                    try:
+                        tau_h = self.patient.step(t, x.copy(), xd.copy(), tgt.position,
+                                                  tgt.velocity, tgt.acceleration, f_robot)
+                    except ValueError as exc:
+                        self._set_fault(f'virtual patient: {exc}')
+                        mode = 'off'   # torque off for the rest of the tick too
+                        tau_h = np.zeros(len(plant.dof_names))
+                        tau = np.zeros(self.n)
+                        f_robot = plant.effort_to_dof(tau)
+                    self._voluntary = self.patient.voluntary_effort
+                else:
                     tau_h = np.zeros(len(plant.dof_names))
-                    tau = np.zeros(self.n)
-                    f_robot = plant.effort_to_dof(tau)
-                self._voluntary = self.patient.voluntary_effort
-            else:
-                tau_h = np.zeros(len(plant.dof_names))
             d.ctrl[plant.act] = f_robot
             d.qfrc_applied[plant.dadr] = tau_h + plant.effort_to_dof(dist)
             mujoco.mj_step(m, d)

@@ -2,8 +2,13 @@
      I_R theta'' + B_R theta' + G l sin(theta) = tau_m + 2 l f_e
      theta = 0: link 2 (length 2l = 0.30 m) hangs down; positive = flexion.
      G = 1.5 N (arm + robot weight) acts at l = 0.15 m: m = G / g = 0.15291 kg at l.
-     Chosen (not in the seed): I_R = 0.01 kg m^2 total about the axis (the point mass gives
-     0.00354, the motor's reflected inertia the rest as armature), B_R = 0.02 N m s/rad.
+     Chosen (not in the seed): I_R = 0.2 kg m^2 total about the axis (the point mass gives
+     0.00354, the geared motor's reflected inertia the rest as armature), B_R = 0.02 N m s/rad.
+     Seed 000 sets its feedback gain K = 100 "subject to the allowable gain with respect to
+     the sampling frequency": the discrete velocity loop of K at period dt has the factor
+     1 - K dt / I_R per tick, so at 1 kHz I_R must exceed 0.05 for any stability and
+     0.2 gives K dt / I_R = 0.5, a smooth command (I_R = 0.01 made it 10: a +-1.2 N m limit
+     cycle, issue 16).
      ${timestep} is filled in by rehab_sim.core.sim at load time. -->
 <mujoco model="elbow">
   <compiler angle="radian" autolimits="true"/>
@@ -17,7 +22,7 @@
       <geom name="housing" type="cylinder" size="0.04 0.03" euler="1.5708 0 0" mass="0"/>
       <body name="link2">
         <joint name="elbow" type="hinge" axis="0 1 0" range="0 2.09" damping="0.02"
-               armature="0.006459"/>
+               armature="0.196459"/>
         <inertial pos="0 0 -0.15" mass="0.15291" diaginertia="1e-4 1e-4 1e-5"/>
         <geom name="link2_geom" type="capsule" fromto="0 0 0 0 0 -0.30" size="0.012"
               mass="0"/>

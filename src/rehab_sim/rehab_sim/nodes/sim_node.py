@@ -26,7 +26,8 @@ Time model (parameter ``mode``):
   if a loaded machine lets its lease lapse for a moment, so runs stay deterministic. The
   ``target`` writer is expected by the same rule.
 * ``realtime``: a paced loop on the wall clock at the control rate (spin the executor until
-  ``pace_guard`` (0.3 ms) before the deadline, then spin on ``time.monotonic_ns``); the
+  ``pace_guard`` (0.3 ms; 0 under SCHED_FIFO) before the deadline, then spin on
+  ``time.monotonic_ns``); the
   last command is held; a tick whose answer to the previous state is missing while a
   controller is present, or a loop overrun, counts in ``deadline_misses``.
 
@@ -45,10 +46,11 @@ for the rest of the graph (supervisor, metrics, recorder).
 from __future__ import annotations
 
 import dataclasses
+import os
 import signal
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,12 +68,14 @@ from std_srvs.srv import Trigger
 from rehab_interfaces.msg import (
     Disturbance,
     EffortCommand,
+    ObserverProgress,
     RobotState,
     SessionState,
     Target,
 )
 from rehab_interfaces.srv import SetPatient
 from rehab_sim import contract, convert
+from rehab_sim.core.lockstep import ObserverWindow
 from rehab_sim.core.patient import (
     PatientError,
     list_profiles,
@@ -80,9 +84,10 @@ from rehab_sim.core.patient import (
     trait_changes,
 )
 from rehab_sim.core.robots import UnknownRobotError, get_robot, robot_names
-from rehab_sim.core.sim import SimConfig, SimConfigError, SimState, Simulator
+from rehab_sim.core.sim import FloatArray, SimConfig, SimConfigError, SimState, Simulator
+from rehab_sim.core.timing import LoopTiming
 from rehab_sim.errors import DisturbanceError, MessageError
-from rehab_sim.ros_util import StartupError, declare_config
+from rehab_sim.ros_util import StartupError, declare_config, guard_shutdown, note_stop_request
 
 MODES = ('lockstep', 'realtime')
 NO_PATIENT = 'none'
@@ -145,7 +150,9 @@ class SimNodeConfig:
                        "seeded stream, so every condition of a comparison sees the same "
                        "noise along the exercise; 'sim': one stream from tick 0"})
     safe_damping_gain: float = field(default=0.5, metadata={
-        'description': 'safe damping b = gain * effort_limit / velocity_limit',
+        'description': 'pure damping b = gain * effort_limit / velocity_limit of '
+                       "Simulator.safe_effort; the sim's own stop holds the limb "
+                       '(StopHold) and does not use it',
         'range': (0.0, 10.0)})
     soft_limit_margin: float = field(default=0.02, metadata={
         'description': 'soft position-limit zone, fraction of the range',
@@ -173,11 +180,17 @@ class SimNodeConfig:
         'description': 'rate of joint_states and interaction_wrench (tools, recording); '
                        '0 = every tick like robot_state, which always carries everything',
         'unit': 'Hz', 'range': (0.0, 10000.0)})
-    pace_guard: float = field(default=0.0003, metadata={
+    pace_guard: float = field(default=-1.0, metadata={
         'description': 'real time: the last part of each period is waited out by spinning '
                        'on the monotonic clock instead of sleeping in the executor (timer '
-                       'wake-up jitter); larger = steadier ticks, more CPU',
-        'unit': 's', 'range': (0.0, 0.001)})
+                       'wake-up jitter); larger = steadier ticks, more CPU. -1 = automatic: '
+                       '0 under SCHED_FIFO (wake-ups within ~50 us), 0.3 ms otherwise',
+        'unit': 's', 'range': (-1.0, 0.001)})
+    rt_priority: int = field(default=0, metadata={
+        'description': 'real time: SCHED_FIFO priority of the loop thread (1..99, Linux, needs '
+                       'root or CAP_SYS_NICE; refused -> a warning and normal scheduling); 0 = '
+                       'normal scheduling. Only the loop thread: DDS threads keep theirs',
+        'range': (0, 99)})
     diagnostics_period: float = field(default=1.0, metadata={
         'description': 'period of /diagnostics', 'unit': 's', 'range': (0.05, 60.0)})
 
@@ -187,19 +200,42 @@ class SimNodeConfig:
 
 
 LENGTH_PARAMS = ('upper_arm', 'forearm', 'thigh', 'shank', 'foot')
+#: Real time: at most this many missed ticks are stepped to catch up with the wall clock.
+MAX_CATCH_UP = 20
+#: Lock-step: the hosted nodes' sim-time clocks are set every this many ticks (they read the
+#: clock for diagnostics stamps only; every control decision uses the state's stamp).
+CLOCK_EVERY = 10
+_SESSION_STATES = (SessionState.STATE_RUNNING, SessionState.STATE_ASSISTING,
+                   SessionState.STATE_PAUSED)
 
 
 def _raise_interrupt(signum: int, frame: object) -> None:
+    note_stop_request(signum)
     raise KeyboardInterrupt
+
+
+def _fine_timer_slack() -> None:
+    """Wake-ups within a microsecond of the deadline instead of Linux's default 50 us slack
+    (each executor wait of the loop otherwise oversleeps by up to 50 us)."""
+    if sys.platform.startswith('linux'):
+        import ctypes
+        pr_set_timerslack = 29
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_timerslack, 1, 0, 0, 0)
 
 
 class SimNode(Node):
     """The simulator node. ``run(executor)`` is its loop (see the module docstring)."""
 
-    def __init__(self, hosted_controller: bool = False) -> None:
+    def __init__(self, hosted_controller: bool = False, hosted_target: bool = False,
+                 local_supervisor: bool = False) -> None:
         super().__init__('sim')
         self._local: Callable[[RobotState], EffortCommand] | None = None
         self._target_hook: Callable[[Target], None] | None = None
+        self._station: Callable[[SimState, int], None] | None = None
+        self.stamp_ns = 0   # stamp of the newest published state, ns
+        self._clock_sources: list[Any] = []   # TimeSources set per tick (drive_clocks)
+        self._observer_wait_ns = 0      # lock-step: wall time spent waiting for observers
+        self._slowest_observer = ''
         cfg = declare_config(self, SimNodeConfig)
         self.cfg = cfg
         try:
@@ -243,10 +279,12 @@ class SimNode(Node):
         self.lockstep = cfg.mode == 'lockstep'
         # Until the exercise's first target (patient_noise_clock 'session').
         self._noise_pending = self.sim.config.patient_noise_from_start
-        self._guard_ns = int(round(cfg.pace_guard * 1e9))
+        self._guard_ns = int(round((cfg.pace_guard if cfg.pace_guard >= 0.0 else 0.0003)
+                                   * 1e9))
         self._aux_every = (max(1, int(round(self.robot.control_rate / cfg.aux_rate)))
                            if cfg.aux_rate > 0.0 else 1)
         self.period_ns = int(round(1e9 / self.robot.control_rate))
+        self.timing = LoopTiming(self.period_ns)   # real time: the loop's own account
         self._msgs = convert.StateMessages(self.robot, cfg.frame_id)
         self._clock_msg = Clock()
 
@@ -266,19 +304,27 @@ class SimNode(Node):
             EffortCommand, contract.EFFORT_COMMAND, self._on_command, qos,
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=lambda info: self._on_liveliness('command', info)))
-        self.sub_target = self.create_subscription(
+        self.sub_target = None if hosted_target else self.create_subscription(
             Target, contract.TARGET, self._on_target, qos,
             event_callbacks=SubscriptionEventCallbacks(
                 liveliness=lambda info: self._on_liveliness('target', info)))
+        self.observers: ObserverWindow | None = None
+        if self.lockstep:
+            self.observers = ObserverWindow(int(contract.OBSERVER_WINDOW_S * 1e9),
+                                            contract.OBSERVER_TIMEOUT_S)
+            self.create_subscription(ObserverProgress, contract.OBSERVER_PROGRESS,
+                                     self._on_progress, contract.progress_qos())
         self.create_subscription(Disturbance, contract.DISTURBANCE, self._on_disturbance,
                                  contract.status_qos())
-        self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
-                                 contract.latched_qos())
+        if not local_supervisor:   # the station process hands its supervisor's state over
+            self.create_subscription(SessionState, contract.SUPERVISOR_STATE,
+                                     self.on_supervisor, contract.latched_qos())
         # 'sim/reset', not 'reset': the supervisor owns the station's 'reset' (e-stop reset).
         self.create_service(Trigger, 'sim/reset', self._on_reset)
         self.create_service(SetPatient, 'set_patient', self._on_set_patient)
 
         self._answered_tick = -1       # tick of the last command received (any verdict)
+        self._session_active = False   # supervisor RUNNING / ASSISTING / PAUSED
         self._accepted_ns = 0          # wall time of the last accepted command (real time)
         self._target_seen = False
         self._target_stamp_ns = -1
@@ -306,7 +352,31 @@ class SimNode(Node):
         self._local = answer
         self._target_hook = on_target
 
+    def drive_clocks(self, nodes: Sequence[Node]) -> None:
+        """In-process: the sim-time clocks of ``nodes`` (the station's hosted nodes) are set
+        from each tick directly instead of through their own ``/clock`` subscriptions,
+        which would queue three callbacks a tick on this loop's executor."""
+        for node in nodes:
+            source = node._time_source   # rclpy's TimeSource of the node
+            if source.ros_time_is_active and source._clock_sub is not None:
+                node.destroy_subscription(source._clock_sub)
+                source._clock_sub = None
+                self._clock_sources.append(source)
+
+    def host_station(self, step: Callable[[SimState, int], None]) -> None:
+        """Register the whole in-process loop (the station process): ``step(state,
+        stamp_ns)`` is called once per published state and answers it through
+        :meth:`apply_target` and :meth:`apply_command`."""
+        if self.sub_cmd is not None or self.sub_target is not None:
+            raise RuntimeError('host_station needs SimNode(hosted_controller=True, '
+                               'hosted_target=True)')
+        self._station = step
+        self._local = lambda msg: msg   # marks the loop as hosted (never called)
+
     def _answer_local(self) -> None:
+        if self._station is not None:
+            self._station(self.sim.state, self.stamp_ns)
+            return
         assert self._local is not None
         self._on_command(self._local(self._msgs.state))
 
@@ -344,12 +414,18 @@ class SimNode(Node):
 
     # -------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: EffortCommand) -> None:
-        tick, names, effort = convert.command_from_msg(msg)
+        self.apply_command(*convert.command_from_msg(msg))
+
+    def apply_command(self, tick: int, names: Sequence[str],
+                      effort: Sequence[float] | FloatArray) -> None:
+        """Submit the command answering ``tick`` (validated and limited by the core)."""
         reason = self.sim.submit_command(tick, names, effort)
         if reason is None:
             self._accepted_ns = time.monotonic_ns()
         if tick == self.sim.tick:
             self._answered_tick = tick
+            if not self.lockstep:
+                self.timing.answered(tick, time.monotonic_ns())
         if reason is not None:
             self._last_reject = f'tick {tick}: {reason.value}'
             self.get_logger().warning(f'rejected effort_command ({self._last_reject})',
@@ -358,21 +434,65 @@ class SimNode(Node):
     def _on_target(self, msg: Target) -> None:
         if self._target_hook is not None:
             self._target_hook(msg)   # the hosted controller holds it before we count it
+        try:
+            task, pos, vel, acc = convert.target_from_msg(msg, self.robot)
+        except MessageError as exc:
+            self._bad_targets += 1
+            self.get_logger().warning(f'target ignored: {exc}', throttle_duration_sec=1.0)
+            pos = None
+        stamp_ns = convert.time_to_ns(msg.header.stamp)
+        if pos is None:
+            self._target_seen = True
+            self._target_stamp_ns = stamp_ns
+            return
+        self.apply_target(stamp_ns, bool(msg.active), task, pos, vel, acc)
+
+    def apply_target(self, stamp_ns: int, active: bool, task: bool,
+                     pos: Sequence[float] | FloatArray, vel: Sequence[float] | FloatArray,
+                     acc: Sequence[float] | FloatArray) -> None:
+        """What the person sees: the target stamped ``stamp_ns`` (robot order, SI)."""
         self._target_seen = True
-        self._target_stamp_ns = convert.time_to_ns(msg.header.stamp)
-        if self._noise_pending and msg.active:
+        self._target_stamp_ns = stamp_ns
+        if self._noise_pending and active:
             # The exercise starts with the first active target (its tick's stamp): the
             # patient's motor noise runs from there (patient_noise_clock 'session').
             self._noise_pending = False
-            origin = 1e-9 * self._target_stamp_ns
+            origin = 1e-9 * stamp_ns
             now = float(self.sim.state.time)
             self.sim.restart_patient_noise(origin if 0.0 <= origin <= now else now)
         try:
-            task, pos, vel, acc = convert.target_from_msg(msg, self.robot)
             self.sim.set_target(pos, vel, acc, task_space=task)
-        except (MessageError, SimConfigError) as exc:
+        except SimConfigError as exc:
             self._bad_targets += 1
             self.get_logger().warning(f'target ignored: {exc}', throttle_duration_sec=1.0)
+
+    def _on_progress(self, msg: ObserverProgress) -> None:
+        if self.observers is not None:
+            self.observers.report(msg.node, convert.time_to_ns(msg.header.stamp),
+                                  int(msg.processed), time.monotonic())
+
+    def _wait_observers(self, executor: Any, stamp_ns: int) -> None:
+        """Lock-step: hold the state stamped ``stamp_ns`` while an observer is more than
+        the window behind (core/lockstep.py); a silent one stops being waited for."""
+        window = self.observers
+        if window is None:
+            return
+        dropped = len(window.dropped())
+        t0 = 0
+        while rclpy.ok(context=self.context) and not self._reset_pending:
+            slow = window.blocking(stamp_ns, time.monotonic())
+            if not slow:
+                break
+            if not t0:
+                t0 = time.monotonic_ns()
+                self._slowest_observer = slow
+            self._spin_once(executor, 0.01)
+        if t0:
+            self._observer_wait_ns += time.monotonic_ns() - t0
+        if len(window.dropped()) > dropped:
+            self.get_logger().warning(
+                f'observer(s) {", ".join(window.dropped())} silent for over '
+                f'{contract.OBSERVER_TIMEOUT_S:g} s: no longer waited for')
 
     def _on_disturbance(self, msg: Disturbance) -> None:
         try:
@@ -391,7 +511,8 @@ class SimNode(Node):
         elif alive > 0 and before == 0:
             self.get_logger().info(f'{writer} publisher alive again')
 
-    def _on_supervisor(self, msg: SessionState) -> None:
+    def on_supervisor(self, msg: SessionState) -> None:
+        self._session_active = msg.state in _SESSION_STATES
         active = msg.state in (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
         if active != self.sim.estop:
             self.get_logger().warning(f'supervisor e-stop {"on" if active else "off"}')
@@ -413,6 +534,8 @@ class SimNode(Node):
         self._answered_tick = -1
         self._reset_pending = True
         self._started = False
+        if self.observers is not None:
+            self.observers.reset()
         res.success = True
         res.message = f'{self.robot.name} reset to tick 0'
         self.get_logger().info(res.message)
@@ -433,24 +556,46 @@ class SimNode(Node):
         return res
 
     # ------------------------------------------------------------------------ publishing
-    def _stamp(self, state: SimState) -> Any:
+    def _stamp_ns(self, state: SimState) -> int:
+        """The stamp of ``state``: its tick on the robot clock in lock-step, the system
+        clock in real time (the driver contract), ns."""
         if self.lockstep:
-            return convert.ns_to_time(convert.tick_stamp_ns(state.tick, self.period_ns))
-        return self.get_clock().now().to_msg()
+            return convert.tick_stamp_ns(state.tick, self.period_ns)
+        return time.time_ns()
 
     def _publish(self, state: SimState) -> None:
-        stamp = self._stamp(state)
-        if self.pub_clock is not None:
-            self._clock_msg.clock = stamp
-            self.pub_clock.publish(self._clock_msg)
+        stamp_ns = self._stamp_ns(state)
+        self.stamp_ns = stamp_ns
         out = self._msgs
-        out.fill(state, stamp)
-        self.pub_state.publish(out.state)
+        if self.pub_clock is not None:
+            self._clock_msg.clock = convert.ns_to_time(stamp_ns)
+            self.pub_clock.publish(self._clock_msg)
+            if state.tick % CLOCK_EVERY == 0:
+                for source in self._clock_sources:
+                    source.clock_callback(self._clock_msg)
+        self.pub_state.publish(out.state_bytes(state, stamp_ns))
+        aux = state.tick % self._aux_every == 0
+        if aux or (self._local is not None and self._station is None):
+            out.fill(state, convert.ns_to_time(stamp_ns))   # message objects: aux, fast path
         if self._local is not None and not self.lockstep:
             self._answer_local()   # real time: answer at once, with the newest target
-        if state.tick % self._aux_every == 0:
+        if aux:
             self.pub_joint.publish(out.joints)
             self.pub_wrench.publish(out.wrench)
+
+    def _set_rt_priority(self, priority: int) -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, AttributeError) as exc:
+            self.get_logger().warning(f'rt_priority {priority}: SCHED_FIFO refused ({exc}); '
+                                      'the loop runs with normal scheduling')
+            return
+        if self.cfg.pace_guard < 0.0:
+            # Measured (docs/realtime.md): a FIFO thread's executor wait wakes within ~50 us
+            # of its deadline; spinning the last 0.3 ms would cost 30 % of a core at 1 kHz.
+            self._guard_ns = 0
+        self.get_logger().info(f'loop thread scheduled SCHED_FIFO priority {priority} (pace '
+                               f'guard {self._guard_ns / 1e3:.0f} us)')
 
     def _diagnostics(self, now: float) -> None:
         elapsed = now - self._window_t
@@ -479,7 +624,16 @@ class SimNode(Node):
             'rejected_commands': st.commands_rejected, 'last_rejection': self._last_reject,
             'watchdog_trips': st.watchdog_trips, 'ignored_targets': self._bad_targets,
             'status_bits': st.status, 'estop': self.sim.estop,
+            'observer_wait_s': round(self._observer_wait_ns * 1e-9, 3),
+            'slowest_observer': self._slowest_observer,
         }
+        if not self.lockstep:
+            # The loop as the robot sees it: ticks answered within one period of their
+            # deadline, since the start and in this window (core/timing.py).
+            t = self.timing
+            values.update({'timed_ticks': t.ticks, 'answered_within_period': t.within,
+                           'longest_miss_run': t.longest_run,
+                           **{k: round(v, 4) for k, v in t.window().items()}})
         status.values = [KeyValue(key=k, value=str(v)) for k, v in values.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
@@ -529,6 +683,12 @@ class SimNode(Node):
     def _pace(self, executor: Any, deadline_ns: int) -> None:
         """Process callbacks until the wall-clock deadline, then spin on monotonic_ns."""
         guard = self._guard_ns
+        remaining = deadline_ns - time.monotonic_ns()
+        if remaining <= 0:
+            # Late already: still serve one pending callback, so that a loop that cannot
+            # keep its rate never starves the services (e-stop), timers and subscriptions.
+            self._spin_once(executor, 0.0)
+            return
         while True:
             remaining = deadline_ns - time.monotonic_ns()
             if remaining <= 0 or self._reset_pending:
@@ -541,6 +701,9 @@ class SimNode(Node):
                 return
 
     def run(self, executor: Any) -> None:
+        _fine_timer_slack()
+        if not self.lockstep and self.cfg.rt_priority > 0:
+            self._set_rt_priority(self.cfg.rt_priority)
         if self.lockstep:
             self._run_lockstep(executor)
         else:
@@ -552,7 +715,8 @@ class SimNode(Node):
         if self._answered_tick != tick:
             return False
         if need_target is None:
-            need_target = self._target_seen and self.sub_target.get_publisher_count() > 0
+            need_target = (self._target_seen and self.sub_target is not None
+                           and self.sub_target.get_publisher_count() > 0)
         return not need_target or (
             self._target_stamp_ns == convert.tick_stamp_ns(tick, self.period_ns))
 
@@ -570,6 +734,18 @@ class SimNode(Node):
             k = self.sim.tick
             missed = False
             if self._local is not None:
+                if self.sub_target is None and self._session_active:
+                    # The whole loop is in this process: during a session it runs as fast
+                    # as the cores step, serving one pending callback (a service, a timer)
+                    # per tick.
+                    self._spin_once(executor, 0.0)
+                elif self.sub_target is None:
+                    # Outside a session nothing paces it: it ticks at the real-time pace
+                    # (the idle ticks before the start and after the end).
+                    next_pace = max(next_pace + self.period_ns, time.monotonic_ns())
+                    self._pace(executor, next_pace)
+                if self._reset_pending:
+                    continue
                 if not self._lockstep_local(executor, k, timeout_ns):
                     continue
             elif not self._started and self.cfg.wait_for_controller:
@@ -599,6 +775,9 @@ class SimNode(Node):
                 self._pace(executor, next_pace)
                 if self._reset_pending:
                     continue
+            self._wait_observers(executor, convert.tick_stamp_ns(k + 1, self.period_ns))
+            if self._reset_pending:
+                continue
             state = self.sim.step(missed=missed)
             self._window_ticks += 1
             self._publish(state)
@@ -606,7 +785,9 @@ class SimNode(Node):
     def _lockstep_local(self, executor: Any, k: int, timeout_ns: int) -> bool:
         """Lock-step tick ``k`` with the hosted controller: wait for the target by the
         rule of the module docstring, then answer. False: nothing to step yet."""
-        if not self._started and self.cfg.wait_for_controller:
+        if self.sub_target is None:
+            pass   # the whole loop is in this process: nothing to wait for
+        elif not self._started and self.cfg.wait_for_controller:
             if not (self.sub_target.get_publisher_count() > 0 and self._spin_until(
                     executor, lambda: self._target_arrived(0), time.monotonic_ns() +
                     timeout_ns)):
@@ -645,14 +826,24 @@ class SimNode(Node):
                 self.sim.count_overrun()   # the answer to state k is late
             # Real time: the watchdog runs on the wall clock (ticks may overrun).
             age = (time.monotonic_ns() - self._accepted_ns) * 1e-9
+            # A robot's physics does not wait for a late loop: ticks the loop has missed are
+            # stepped now with the held command (not published; counted as overruns), so
+            # the plant's time keeps up with the wall clock the stamps come from.
+            late = (time.monotonic_ns() - deadline) // period
+            for _ in range(min(late, MAX_CATCH_UP)):
+                self.sim.step(command_age=age)
+                self.sim.count_overrun()
+                self._overruns += 1
+            deadline += min(late, MAX_CATCH_UP) * period
             state = self.sim.step(command_age=age)
             self._window_ticks += 1
+            self.timing.due(state.tick, deadline)
             self._publish(state)
             self._diagnostics(time.monotonic())
             now = time.monotonic_ns()
             deadline += period
-            if now > deadline:
-                # Overran a whole period: count it and re-anchor instead of bursting.
+            if now > deadline + MAX_CATCH_UP * period:
+                # Too far behind to catch up (a stall): re-anchor instead of bursting.
                 self._overruns += 1
                 self.sim.count_overrun()
                 deadline = now + period
@@ -670,6 +861,7 @@ def main(args: list[str] | None = None,
     from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    guard_shutdown()   # from the start: a runner that dies while the sim builds counts too
     # Hosted nodes publish on shutdown (the controller's zero command): rclpy's own SIGINT
     # handler would invalidate the context first, so SIGINT is a KeyboardInterrupt then.
     rclpy.init(args=args if args is not None else sys.argv,
@@ -688,6 +880,8 @@ def main(args: list[str] | None = None,
             print(f'error: {exc}', file=sys.stderr)
             return 2
         signal.signal(signal.SIGTERM, _raise_interrupt)
+        if host is not None:
+            signal.signal(signal.SIGINT, _raise_interrupt)
         executor = EventsExecutor()
         executor.add_node(node)
         for extra in hosted:

@@ -1,0 +1,1 @@
+"""rehab_study: virtual clinical studies of a protocol over a population (issue 20)."""

@@ -1,0 +1,1 @@
+"""ROS-free study math: the trial plan, aggregation, effect sizes, bootstrap intervals."""

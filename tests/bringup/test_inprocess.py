@@ -1,0 +1,229 @@
+"""The in-process session loop (issue 14): deterministic, the graph's numbers, safe.
+
+``rehab_bringup.inprocess.run_trial`` runs one protocol trial through the cores the station
+process hosts, in its tick order, with the session runner's start and end rules and the
+session analyzer fed what the metrics node gets, without DDS. Checked here:
+
+* the same trial twice (once through pickled arguments, as a distributed study sends them)
+  gives identical metrics and summaries;
+* with the graph run's idle ticks before the start, the metrics are a lock-step graph run's:
+  to 1e-9 except the assistance figures (:data:`ASSISTANCE_RTOL`), against a recorded graph
+  run (fast) and against a fresh one (``slow``);
+* the hand-declared node parameters the loop uses have the nodes' defaults;
+* a supervisor e-stop (velocity or effort limit) ends the trial as failed, the simulator
+  e-stopped.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import pickle
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rehab_bringup.core.protocol import TrialPlan, load_protocol
+from rehab_bringup.inprocess import PLAIN_DEFAULTS, build_loop, run_trial, trial_result
+from tests.bringup.test_declared_params import declared, domain_module  # noqa: F401
+
+GOLDEN = Path(__file__).parent / 'data' / 'inprocess_graph_elbow_follow.json'
+#: Relative tolerance of every metric against the graph run of the same start tick.
+RTOL = 1e-9
+#: ... and of the ``assistance_*`` metrics. controller/status (50 Hz) goes to the metrics
+#: node over DDS with KEEP_LAST history, and a graph run loses one now and then (seen: 2 of
+#: 449 in an 8 s trial; the bag's recorder lost others). The 20 samples of a lost status
+#: pair with the status before it: a shift of about (20 / 8000) x the change of the
+#: assistance in 20 ms, 5e-6 of the RMS in the trial seen. The loop loses none.
+ASSISTANCE_RTOL = 1e-3
+#: The runner's own view of the trial: when its watch saw the start and the end (wall
+#: clock dependent in a graph run), not what the trial measured.
+RUNNER_ONLY = ('runner.sim_time',)
+
+
+def _short_plan(protocol_id: str, index: int, duration: float) -> tuple[Any, TrialPlan]:
+    protocol = load_protocol(protocol_id, short=True)
+    plan = protocol.trials[index]
+    trials = dict(plan.config['trials'], duration=duration)
+    return protocol, dataclasses.replace(plan, config=dict(plan.config, trials=trials))
+
+
+def _disagreements(graph: Mapping[str, float], loop: Mapping[str, float]) -> list[str]:
+    out = []
+    for name in sorted(set(graph) | set(loop)):
+        if name in RUNNER_ONLY:
+            continue
+        g, v = graph.get(name), loop.get(name)
+        if g is None or v is None:
+            out.append(f'{name}: graph {g!r}, loop {v!r}')
+            continue
+        rtol = ASSISTANCE_RTOL if name.startswith('assistance_') else RTOL
+        if not math.isclose(g, v, rel_tol=rtol, abs_tol=1e-12) and not (
+                math.isnan(g) and math.isnan(v)):
+            out.append(f'{name}: graph {g!r}, loop {v!r} (rel {abs(g - v) / abs(g):.2e})')
+    return out
+
+
+def test_the_same_trial_twice_gives_identical_results() -> None:
+    protocol, plan = _short_plan('elbow-follow', 0, 2.0)
+    first = run_trial(protocol, plan, session_id='det')
+    # As a distributed study sends it: the function and its arguments pickled.
+    fn, args, kwargs = pickle.loads(pickle.dumps((run_trial, (protocol, plan),
+                                                  {'session_id': 'det'})))
+    second = fn(*args, **kwargs)
+    assert first['status'] == 'done', first.get('error')
+    assert first['metrics'] and first['metrics'] == second['metrics']
+    strip = {'wall_time'}
+    assert {k: v for k, v in first.items() if k not in strip} == \
+        {k: v for k, v in second.items() if k not in strip}
+    pickle.dumps(first)   # the result goes back the same way
+
+
+def test_overrides_of_the_virtual_subject_change_the_patient_only() -> None:
+    protocol, plan = _short_plan('elbow-follow', 0, 1.0)
+    base = run_trial(protocol, plan)
+    other = run_trial(protocol, plan, patient_seed=plan.patient_seed + 1,
+                      population_subject=2)
+    assert other['patient_seed'] == plan.patient_seed + 1
+    assert other['patient_subject'] == 2
+    assert other['subject'] == f'{plan.config["patient"]["profile"]}-s02'
+    assert other['subject_traits'], 'subject 2 of the population is not the profile'
+    assert other['status'] == base['status'] == 'done'
+    assert other['metrics']['position_error_rms.elbow'] != \
+        base['metrics']['position_error_rms.elbow']
+    with pytest.raises(ValueError, match='no trial 9'):
+        run_trial('elbow-follow', 9, short=True)
+
+
+def test_agrees_with_a_recorded_lockstep_graph_run() -> None:
+    """The graph run in GOLDEN (rehab-session elbow-follow --short, regenerated by the slow
+    test below with REHAB_REGEN_GOLDEN=1), replayed with its idle ticks before the start."""
+    golden = json.loads(GOLDEN.read_text())
+    trial = golden['trials'][0]
+    result = run_trial(golden['protocol'], trial['index'], short=golden['short'],
+                       start_tick=trial['start_tick'])
+    assert result['status'] == 'done', result.get('error')
+    assert result['summary']['trials'][0]['start'] == trial['trial_start']
+    assert result['summary']['trials'][0]['end'] == trial['trial_end']
+    assert not _disagreements(trial['metrics'], result['metrics'])
+
+
+def _graph_start_tick(record: Mapping[str, Any], rate: float) -> int:
+    """The first tick of the session in a graph run: the analyzer's trial start."""
+    return int(round(float(record['summary']['trials'][0]['start']) * rate))
+
+
+@pytest.mark.slow
+@pytest.mark.graph
+@pytest.mark.timeout(900)
+def test_agrees_with_a_fresh_lockstep_graph_run(tmp_path: Path, domain: int) -> None:
+    from tests.bringup._run import run_session
+
+    run = run_session(['elbow-follow', '--short', '--quiet', '--records', 'none'], tmp_path,
+                      domain, timeout=800.0)
+    assert run.returncode == 0 and run.folder is not None, run.explain()
+    doc = json.loads((run.folder / 'metrics.json').read_text())
+    protocol = load_protocol('elbow-follow', short=True)
+    rate = build_loop(protocol, protocol.trials[0]).sim.robot.control_rate
+    golden: dict[str, Any] = {'protocol': 'elbow-follow', 'short': True,
+                              'source': run.folder.name, 'trials': []}
+    problems = []
+    for record in doc['trials']:
+        start = _graph_start_tick(record, rate)
+        result = run_trial(protocol, int(record['index']), start_tick=start)
+        assert result['status'] == 'done', result.get('error')
+        problems += [f'{record["label"]}: {p}' for p in
+                     _disagreements(record['metrics'], result['metrics'])]
+        golden['trials'].append({
+            'index': record['index'], 'label': record['label'], 'start_tick': start,
+            'trial_start': record['summary']['trials'][0]['start'],
+            'trial_end': record['summary']['trials'][0]['end'],
+            'metrics': record['metrics']})
+    if os.environ.get('REHAB_REGEN_GOLDEN') == '1':
+        GOLDEN.parent.mkdir(exist_ok=True)
+        GOLDEN.write_text(json.dumps(golden, indent=1, sort_keys=True) + '\n')
+    assert not problems
+
+
+def test_plain_defaults_are_the_nodes_declared_defaults(
+        declared: dict[str, dict[str, Any]]) -> None:  # noqa: F811
+    for role, plain in PLAIN_DEFAULTS.items():
+        for name, value in plain.items():
+            assert name in declared[role], f'{role} declares no {name!r}'
+            assert declared[role][name] == value, \
+                f'{role}.{name}: the node declares {declared[role][name]!r}, the loop {value!r}'
+
+
+@pytest.mark.parametrize(('limit', 'reason'), [
+    ('velocity', 'limit violation: elbow velocity'),
+    ('effort', 'effort'),
+])
+def test_a_supervisor_estop_ends_the_trial_as_failed(limit: str, reason: str) -> None:
+    protocol = load_protocol('elbow-follow', short=True)
+    plan = protocol.trials[0]
+    loop = build_loop(protocol, plan)
+    limits = loop.monitor.limits
+    # A limit the exercise exceeds within its first second (the robot keeps to its own).
+    tight = {'velocity': np.full_like(limits.velocity, 0.05),
+             'effort': np.full_like(limits.effort, 0.02)}[limit]
+    loop.monitor.limits = dataclasses.replace(limits, **{limit: tight})
+    outcome = loop.run()
+    result = trial_result(plan, outcome)
+    assert result['status'] == 'failed'
+    assert 'supervisor went to ESTOP' in result['error'] and reason in result['error'], \
+        result['error']
+    assert result['metrics'] == {}
+    assert loop.sim.estop, 'the e-stop reached the driver'
+    assert outcome.ticks < outcome.start_tick + 0.5 * plan.duration * loop.sim.robot.control_rate
+    assert loop.monitor.sup.state.name == 'ESTOP'
+
+
+def test_the_session_folder_of_an_in_process_run(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    """``rehab-session <id> --in-process``: metrics, verdicts, config and report, the
+    owner's only (issue 15), trials shortened to 1 s to keep this fast; ``--jobs 2`` gives
+    the same trials."""
+    from rehab_bringup.inprocess import run_session
+    from rehab_bringup.session import build_parser
+
+    args = build_parser().parse_args(['elbow-follow', '--short', '--in-process', '--quiet',
+                                      '--out', str(tmp_path)])
+    protocol = load_protocol('elbow-follow', short=True)
+    trials = tuple(_short_plan('elbow-follow', i, 1.0)[1] for i in range(len(protocol.trials)))
+    umask = os.umask(0o022)
+    try:
+        code = run_session(dataclasses.replace(protocol, trials=trials), args)
+    finally:
+        os.umask(umask)   # run_session sets the runner's (issue 15); this process goes on
+    folder = Path(capsys.readouterr().out.strip().splitlines()[-1])
+    assert code in (0, 1) and folder.parent == tmp_path
+    names = {'metrics.json', 'verdicts.json', 'config.yaml', 'report.html'}
+    assert names <= {p.name for p in folder.iterdir()}
+    assert not (folder / 'bag').exists()
+    for p in folder.iterdir():
+        assert p.stat().st_mode & 0o077 == 0, p
+    doc = json.loads((folder / 'metrics.json').read_text())
+    assert [t['status'] for t in doc['trials']] == ['done', 'done']
+    assert all(t['engine'] == 'in-process' for t in doc['trials'])
+    verdicts = json.loads((folder / 'verdicts.json').read_text())
+    assert len(verdicts) == len(protocol.expectations)
+    # --jobs 2: both trials at once, each in its own process; the same records in trial
+    # order (wall time and the new session's id aside)
+    args.jobs, args.out = 2, str(tmp_path / 'two')
+    umask = os.umask(0o022)
+    try:
+        run_session(dataclasses.replace(protocol, trials=trials), args)
+    finally:
+        os.umask(umask)
+    two = Path(capsys.readouterr().out.strip().splitlines()[-1])
+    doc2 = json.loads((two / 'metrics.json').read_text())
+
+    def strip(t: dict) -> dict:
+        return {k: v if k != 'summary' else {**v, 'session_id': ''}
+                for k, v in t.items() if k != 'wall_time'}
+    assert [strip(t) for t in doc2['trials']] == [strip(t) for t in doc['trials']]
