@@ -27,7 +27,13 @@ WATCHDOG, LIMIT, ESTOP, REJECTED, FAULT = 1, 2, 4, 8, 16
 
 
 class Loop:
-    """A test-side controller: answers every state with ``self.effort`` (None: silence)."""
+    """A test-side controller: answers the newest state with ``self.effort`` (None: silence).
+
+    Every state is kept (``states``, a deep reader) for the checks, but only the newest one
+    is answered (a keep-last-1 reader): a real-time driver refuses a command older than its
+    50 ms watchdog, and a test process that lags on a loaded machine and answered a queue of
+    old states would never catch up (every command refused as stale, as CI once saw).
+    """
 
     def __init__(self, ros: RosClient) -> None:
         self.ros = ros
@@ -36,11 +42,12 @@ class Loop:
         self.states: list[RobotState] = []
         self.pub = ros.node.create_publisher(EffortCommand, contract.EFFORT_COMMAND,
                                              contract.control_qos())
-        ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._on,
-                                     contract.control_qos(100))
+        ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self.states.append,
+                                     contract.control_qos(1000))
+        ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._answer,
+                                     contract.control_qos(1))
 
-    def _on(self, s: RobotState) -> None:
-        self.states.append(s)
+    def _answer(self, s: RobotState) -> None:
         if self.effort is None:
             return
         cmd = EffortCommand(header=s.header, tick=s.tick, name=list(s.name),
@@ -75,6 +82,47 @@ def _small(robot: RobotSpec) -> list[float]:
     return [0.05 * lim for lim in robot.effort_limit]
 
 
+#: The stop that holds (docs/driver_contract.md, "Watchdog, e-stop, faults"): at rest
+#: (every joint slower than REST, rad/s | m/s) within STOP_REST_WITHIN s of the first state
+#: that reports the stop, then within STOP_BAND (rad | m) of where it came to rest.
+REST = 0.05
+STOP_REST_WITHIN = 0.5
+STOP_BAND = 0.05
+
+
+def _check_stop_holds(states: list[RobotState], robot: RobotSpec, what: str) -> None:
+    """The limb came to rest and stayed there; never beyond the limits on the way."""
+    t0 = states[0].header.stamp.sec + 1e-9 * states[0].header.stamp.nanosec
+    for s in states:
+        assert all(abs(v) <= lim for v, lim in zip(s.velocity, robot.velocity_limit,
+                                                   strict=True)), (what, s.tick, s.velocity)
+        assert all(abs(e) <= lim + 1e-9 for e, lim in zip(s.effort, robot.effort_limit,
+                                                          strict=True)), (what, s.tick)
+    rest = next((s for s in states if all(abs(v) < REST for v in s.velocity)), None)
+    assert rest is not None, f'{what}: never at rest'
+    t_rest = rest.header.stamp.sec + 1e-9 * rest.header.stamp.nanosec
+    assert t_rest - t0 <= STOP_REST_WITHIN, (what, t_rest - t0)
+    later = [s for s in states if s.tick >= rest.tick]
+    drift = max(abs(q - q0) for s in later for q, q0 in zip(s.position, rest.position,
+                                                            strict=True))
+    assert drift < STOP_BAND, (what, drift)
+
+
+def _stop_states(loop: Loop, first: RobotState, seconds: float, flag: int) -> list[RobotState]:
+    """The states from ``first`` on for ``seconds`` of stamps, all still reporting ``flag``."""
+    t0 = first.header.stamp.sec + 1e-9 * first.header.stamp.nanosec
+
+    def stamp(s: RobotState) -> float:
+        return s.header.stamp.sec + 1e-9 * s.header.stamp.nanosec
+
+    loop.ros.spin_until(lambda: stamp(loop.states[-1]) - t0 >= seconds,
+                        timeouts.MESSAGE + seconds, f'{seconds} s of states in the stop')
+    i = next(k for k, s in enumerate(loop.states) if s is first)
+    states = [s for s in loop.states[i:] if stamp(s) - t0 <= seconds]
+    assert all(s.status & flag for s in states), 'the stop ended early'
+    return states
+
+
 def test_state_is_consistent_and_published_at_the_control_rate(
         graph: Graph, ros: RosClient, driver: tuple[str, dict[str, Any]]) -> None:
     joints = ros.collector(JointState, contract.JOINT_STATES, contract.control_qos())
@@ -107,11 +155,14 @@ def test_state_is_consistent_and_published_at_the_control_rate(
     assert proc.stop() == 0
 
 
-def test_no_command_means_safe_damping_and_command_is_applied(
+def test_no_command_means_a_safe_stop_and_command_is_applied(
         graph: Graph, ros: RosClient, driver: tuple[str, dict[str, Any]]) -> None:
     proc, loop, robot = _start(graph, ros, driver)
-    s = loop.wait(lambda s: s.status & WATCHDOG, 'STATUS_WATCHDOG without a controller')
-    assert all(e * v <= 1e-12 for e, v in zip(s.effort, s.velocity, strict=True))
+    # (from tick 100 on: a hardware driver's first states may precede its first feedback)
+    s = loop.wait(lambda s: s.status & WATCHDOG and s.tick >= 100,
+                  'STATUS_WATCHDOG without a controller')
+    # without a controller the driver holds the limb where it is (it does not fall)
+    _check_stop_holds(_stop_states(loop, s, 0.5, WATCHDOG), robot, 'no controller')
     loop.effort = _small(robot)
     s = loop.wait(lambda s: not s.status & WATCHDOG and list(s.effort) == pytest.approx(
         _small(robot)), 'the commanded effort applied', timeouts.NODE_START)
@@ -150,10 +201,9 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
     loop.effort = _small(robot)
     loop.wait(lambda s: not s.status & WATCHDOG, 'commanded', timeouts.NODE_START)
     sup.publish(SessionState(state=SessionState.STATE_ESTOP))
-    loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP')
-    later = loop.next_states(20)
-    assert all(e * v <= 1e-12 for st in later for e, v in zip(st.effort, st.velocity,
-                                                               strict=True))
+    first = loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP')
+    # the stop brings the limb to rest and holds it there, whatever the controller sends
+    _check_stop_holds(_stop_states(loop, first, 1.0, ESTOP), robot, 'e-stop')
     sup.publish(SessionState(state=SessionState.STATE_READY))
     loop.wait(lambda s: not s.status & ESTOP, 'e-stop released')
     res = ros.call(Trigger, 'sim/reset')
