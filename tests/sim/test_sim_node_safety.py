@@ -31,20 +31,38 @@ def _states_until(ros: RosClient, states: list[RobotState], tick: int) -> dict[i
 
 
 class _Answerer:
-    """Answers robot_state from the test process; ``policy(state) -> command | None``."""
+    """Answers robot_state from the test process; ``policy(state) -> command | None``.
 
-    def __init__(self, ros: RosClient, policy: Any) -> None:
+    In lock-step every state is answered. With ``newest_only`` (a real-time sim) every state
+    is still kept in ``states`` but only the newest is answered (a keep-last-1 reader): a
+    test process lagging on a loaded machine would otherwise answer a queue of states older
+    than the sim's watchdog and have every command refused. ``answered`` is the last state
+    answered with a command.
+    """
+
+    def __init__(self, ros: RosClient, policy: Any, newest_only: bool = False) -> None:
         self.pub = ros.node.create_publisher(EffortCommand, contract.EFFORT_COMMAND,
                                              contract.control_qos())
         self.states: list[RobotState] = []
+        self.answered: RobotState | None = None
         self.policy = policy
-        ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._on,
-                                     contract.control_qos(1000))
+        if newest_only:
+            ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self.states.append,
+                                         contract.control_qos(1000))
+            ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._answer,
+                                         contract.control_qos(1))
+        else:
+            ros.node.create_subscription(RobotState, contract.ROBOT_STATE, self._on,
+                                         contract.control_qos(1000))
 
     def _on(self, msg: RobotState) -> None:
         self.states.append(msg)
+        self._answer(msg)
+
+    def _answer(self, msg: RobotState) -> None:
         cmd = self.policy(msg)
         if cmd is not None:
+            self.answered = msg
             self.pub.publish(cmd)
 
 
@@ -131,7 +149,7 @@ def test_realtime_watchdog_trips_in_wall_time(graph: Graph, ros: RosClient) -> N
     def policy(s: RobotState) -> EffortCommand | None:
         return _command(s, [0.3]) if sending[0] else None
 
-    answer = _Answerer(ros, policy)
+    answer = _Answerer(ros, policy, newest_only=True)
     graph.start('sim_node', name='sim', params={
         'robot': 'elbow', 'patient': 'none', 'mode': 'realtime', 'watchdog_timeout': 0.05,
         'initial_position': [1.0]})
@@ -140,7 +158,8 @@ def test_realtime_watchdog_trips_in_wall_time(graph: Graph, ros: RosClient) -> N
                    'commanded effort applied')
     sending[0] = False
     n0 = len(answer.states)
-    last_cmd_stamp = answer.states[-1].header.stamp
+    assert answer.answered is not None
+    last_cmd_stamp = answer.answered.header.stamp
     ros.spin_until(lambda: any(s.status & STATUS_WATCHDOG for s in answer.states[n0:]),
                    timeouts.MESSAGE, 'STATUS_WATCHDOG')
     trip = next(s for s in answer.states[n0:] if s.status & STATUS_WATCHDOG)
