@@ -13,6 +13,7 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Empty
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import EffortCommand, RobotState, SessionState
@@ -196,7 +197,7 @@ def test_limits_and_rejections(graph: Graph, ros: RosClient,
 def test_estop_and_reset(graph: Graph, ros: RosClient,
                          driver: tuple[str, dict[str, Any]]) -> None:
     sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
-                                    contract.latched_qos())
+                                    contract.supervisor_state_qos())
     proc, loop, robot = _start(graph, ros, driver)
     loop.effort = _small(robot)
     loop.wait(lambda s: not s.status & WATCHDOG, 'commanded', timeouts.NODE_START)
@@ -204,8 +205,31 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
     first = loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP')
     # the stop brings the limb to rest and holds it there, whatever the controller sends
     _check_stop_holds(_stop_states(loop, first, 1.0, ESTOP), robot, 'e-stop')
+    # The driver owns its latch: a supervisor state that is no e-stop (a restarted
+    # supervisor publishing READY) does not release it ...
     sup.publish(SessionState(state=SessionState.STATE_READY))
-    loop.wait(lambda s: not s.status & ESTOP, 'e-stop released')
+    n0 = len(loop.states)
+    loop.next_states(300)
+    assert all(s.status & ESTOP for s in loop.states[n0:]), 'released without a reset'
+    # ... only driver/reset with the limb at rest does, and the commands apply again.
+    res = ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND)
+    assert res.success, res.message
+    loop.wait(lambda s: not s.status & ESTOP and not s.status & WATCHDOG,
+              'e-stop released by driver/reset')
+    # Its own e-stop, without any supervisor: the service, then the button topic.
+    res = ros.call(Trigger, contract.DRIVER_ESTOP, resend_every=timeouts.SERVICE_RESEND)
+    assert res.success, res.message
+    first = loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP from driver/estop')
+    _check_stop_holds(_stop_states(loop, first, 0.5, ESTOP), robot, 'driver/estop')
+    assert ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND).success
+    loop.wait(lambda s: not s.status & ESTOP, 'released again')
+    button = ros.node.create_publisher(Empty, contract.DRIVER_ESTOP_BUTTON,
+                                       contract.status_qos())
+    ros.spin_until(lambda: button.get_subscription_count() > 0, timeouts.DISCOVERY,
+                   'the driver subscribed to driver/estop_button')
+    button.publish(Empty())
+    loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP from driver/estop_button')
+    assert ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND).success
     res = ros.call(Trigger, 'sim/reset')
     assert res.success
     assert proc.stop() == 0

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from rehab_control.core.monitor import (
+    DRIVER_RELEASE_S,
     STATUS_ESTOP,
     STATUS_FAULT,
     SessionInfo,
@@ -205,11 +206,15 @@ def test_reset_rules_and_the_estop_echo() -> None:
     r.tick(0.2)
     assert r.m.reset(0.2) == (True, 'reset requested (service)')
     assert r.m.sup.state is State.IDLE
-    # The driver still reports our e-stop for a while: ignored for one staleness bound...
+    # The driver still reports our e-stop until it has released its own latch (our
+    # driver/reset request): ignored for DRIVER_RELEASE_S (> one staleness bound), and
+    # READY is not entered meanwhile: a start now would meet a latched driver ...
     r.tick(0.3, status=STATUS_ESTOP)
-    assert r.m.sup.state is State.IDLE
-    # ... after it, the driver's own e-stop latches again.
     r.tick(0.41, status=STATUS_ESTOP)
+    assert r.m.sup.state in (State.IDLE, State.INITIALIZING)
+    assert 'driver still holds its e-stop' in r.m.control_problem(0.41)
+    # ... after it, the driver's e-stop latches ours again (it refused the release).
+    r.tick(0.2 + DRIVER_RELEASE_S + 0.01, status=STATUS_ESTOP)
     assert r.m.sup.state is State.ESTOP
 
 

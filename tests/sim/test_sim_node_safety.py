@@ -177,7 +177,7 @@ def test_realtime_watchdog_trips_in_wall_time(graph: Graph, ros: RosClient) -> N
 def test_estop_from_supervisor_forces_safe_torque(graph: Graph, ros: RosClient) -> None:
     answer = _Answerer(ros, lambda s: _command(s, [0.8]))
     sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
-                                    contract.latched_qos())
+                                    contract.supervisor_state_qos())
     graph.start('sim_node', name='sim', params={'robot': 'elbow', 'patient': 'none',
                                                 'initial_position': [1.0]})
     _states_until(ros, answer.states, 10)
@@ -199,9 +199,16 @@ def test_estop_from_supervisor_forces_safe_torque(graph: Graph, ros: RosClient) 
     assert all(abs(s.position[0] - q_rest) < 1e-3 for s in stop[rest:])
     assert stop[-1].effort[0] == pytest.approx(0.225 * math.sin(stop[-1].position[0]),
                                                abs=1e-3)
+    # The driver owns its latch: a supervisor state that is no e-stop does not release it
+    # (issue 15), driver/reset with the limb at rest does.
     sup.publish(SessionState(state=SessionState.STATE_RUNNING))
+    later = _states_until(ros, answer.states, first.tick + 1300)
+    assert all(later[t].status & STATUS_ESTOP for t in range(first.tick + 1001,
+                                                             first.tick + 1301))
+    res = ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND)
+    assert res.success, res.message
     ros.spin_until(lambda: answer.states[-1].effort[0] == pytest.approx(0.8),
-                   timeouts.MESSAGE, 'effort restored after e-stop release')
+                   timeouts.MESSAGE, 'effort restored after driver/reset')
 
 
 def test_reset_and_set_patient_services(graph: Graph, ros: RosClient) -> None:

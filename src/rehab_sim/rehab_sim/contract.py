@@ -25,6 +25,12 @@ NOTES = 'notes'
 NOTE_RESULT = 'note_result'
 DISTURBANCE = 'disturbance'
 SUPERVISOR_STATE = 'supervisor/state'
+#: The driver's own latch (rehab_sim.driver_latch): e-stop and reset services, a button topic.
+DRIVER_ESTOP = 'driver/estop'
+DRIVER_RESET = 'driver/reset'
+DRIVER_ESTOP_BUTTON = 'driver/estop_button'
+#: The driver releases its latch only with every joint slower than this, rad/s | m/s.
+DRIVER_REST_SPEED = 0.05
 CONTROLLER_STATUS = 'controller/status'
 METRICS = 'metrics'
 CLOCK = '/clock'
@@ -100,6 +106,25 @@ def latched_qos() -> QoSProfile:
         reliability=ReliabilityPolicy.RELIABLE,
         durability=DurabilityPolicy.TRANSIENT_LOCAL,
     )
+
+
+def supervisor_state_qos() -> QoSProfile:
+    """QoS of the supervisor's ``supervisor/state`` writer and of the driver's reader:
+    :func:`latched_qos` with an automatic liveliness lease of :data:`LIVELINESS_LEASE_S`.
+
+    The driver (rehab_sim.driver_latch) latches its e-stop when the lease of a supervisor it
+    has seen expires (the process was killed or its DDS participant hangs). The middleware
+    tells a reader of a lapsed lease only if the reader requests a finite one (measured:
+    no event at all with an infinite requested lease), and a writer matches such a reader
+    only if it offers a lease at least as short: anything that commands the driver through
+    this topic must publish with this profile. A writer with :func:`latched_qos` (a replay,
+    an old tool) does not reach the driver. Other readers (controller, trajectory, recorder,
+    UI) keep :func:`latched_qos`, which matches either writer.
+    """
+    qos = latched_qos()
+    qos.liveliness = LivelinessPolicy.AUTOMATIC
+    qos.liveliness_lease_duration = Duration(seconds=LIVELINESS_LEASE_S)
+    return qos
 
 
 def status_qos(depth: int = 10) -> QoSProfile:

@@ -52,6 +52,10 @@ __all__ = ['ACTIVE', 'SAFE', 'STATUS_ESTOP', 'STATUS_FAULT', 'SessionInfo', 'Ses
 SAFE = (State.ESTOP, State.FAULT)
 #: States with a session under way: staleness and lost nodes e-stop only here.
 ACTIVE = (State.RUNNING, State.ASSISTING, State.PAUSED)
+#: s after a reset of our e-stop during which the driver may still report STATUS_ESTOP: it
+#: releases its own latch on our ``driver/reset`` request, one service round trip later.
+DRIVER_RELEASE_S = 1.0
+
 #: Driver status bits (rehab_interfaces/RobotState.STATUS_ESTOP, STATUS_FAULT).
 STATUS_ESTOP = 4
 STATUS_FAULT = 16
@@ -92,8 +96,9 @@ class SessionMonitor:
         self.seen_active_target = False
         self.rejected = 0
         # After a reset of our e-stop the driver keeps reporting STATUS_ESTOP until it has
-        # seen the new state: that echo is no new e-stop until this time (``now``), one
-        # staleness bound after the reset; a driver still e-stopped after it latches again.
+        # released its own latch (our driver/reset request): that echo is no new e-stop
+        # until this time (``now``), DRIVER_RELEASE_S or one staleness bound after the
+        # reset; a driver still e-stopped after it latches again. READY waits for it.
         self.echo_until: float | None = None
 
     # -- helpers --------------------------------------------------------------------------
@@ -194,6 +199,8 @@ class SessionMonitor:
             return link_problem
         if not self.fresh(now):
             return 'no fresh robot_state'
+        if self.last_state is not None and self.last_state.status & STATUS_ESTOP:
+            return 'the driver still holds its e-stop (driver/reset pending or refused)'
         if self.require_controller and not self.fresh(now, 'effort_command'):
             return 'no controller answering (effort_command)'
         return ''
@@ -267,7 +274,7 @@ class SessionMonitor:
         tr = self.sup.request_reset(self.t, speed, 'reset requested (service)')
         self._emit(tr)
         if tr.accepted and tr.source in SAFE:
-            self.echo_until = now + self.stale_timeout
+            self.echo_until = now + max(self.stale_timeout, DRIVER_RELEASE_S)
         if tr.accepted:
             self.seen_active_target = False
         return tr.accepted, tr.reason

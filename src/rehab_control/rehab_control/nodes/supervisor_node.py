@@ -93,8 +93,11 @@ class SupervisorNode(Node):
         self.last_estop_wall: float | None = None
 
         qos = contract.monitor_qos(self.lockstep)
+        # A liveliness lease on the state: the driver latches its e-stop when we vanish.
         self.state_pub = self.create_publisher(SessionState, contract.SUPERVISOR_STATE,
-                                               contract.latched_qos())
+                                               contract.supervisor_state_qos())
+        # Our reset releases the driver's own latch (rehab_sim.driver_latch) too.
+        self.driver_reset = self.create_client(Trigger, contract.DRIVER_RESET)
         self.diag_pub = self.create_publisher(DiagnosticArray, contract.DIAGNOSTICS, 10)
         if not direct:
             self.create_subscription(
@@ -426,11 +429,32 @@ class SupervisorNode(Node):
         return self._reply(res, self.monitor.event(Event.ESTOP, 'e-stop requested (service)'))
 
     def _srv_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
-        gone = (self.sup.state in SAFE
-                and self.count_publishers(contract.ROBOT_STATE) == 0)
+        latched = self.sup.state in SAFE
+        gone = latched and self.count_publishers(contract.ROBOT_STATE) == 0
         res.success, res.message = self.monitor.reset(
             time.monotonic(), 'no robot_state publisher' if gone else '')
+        if res.success and latched:
+            res.message += self._release_driver()
         return res
+
+    def _release_driver(self) -> str:
+        """Ask the driver to release its own latch (asynchronously; the answer is logged).
+
+        The driver keeps STATUS_ESTOP until it has released: READY waits for that, and a
+        driver that refuses (the limb moving) reports STATUS_ESTOP past the echo window, so
+        the e-stop latches here again."""
+        if not self.driver_reset.service_is_ready():
+            self.get_logger().warning(f'no {contract.DRIVER_RESET} service: a latch the '
+                                      'driver holds stays set')
+            return f'; no {contract.DRIVER_RESET} service'
+
+        def done(future: Any) -> None:
+            answer = future.result()
+            log = self.get_logger().info if answer.success else self.get_logger().warning
+            log(f'{contract.DRIVER_RESET}: {answer.message}')
+
+        self.driver_reset.call_async(Trigger.Request()).add_done_callback(done)
+        return f'; {contract.DRIVER_RESET} requested'
 
     def _srv_stop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
         return self._reply(res, self.monitor.event(Event.STOP, 'session stopped (service)'))

@@ -47,7 +47,6 @@ from rehab_interfaces.msg import (
     EffortCommand,
     ObserverProgress,
     RobotState,
-    SessionState,
     Target,
 )
 from rehab_sim import contract, convert
@@ -55,6 +54,7 @@ from rehab_sim.core.driver_rules import Status
 from rehab_sim.core.lockstep import ObserverWindow
 from rehab_sim.core.robots import UnknownRobotError, get_robot, robot_names
 from rehab_sim.core.sim import SimState
+from rehab_sim.driver_latch import LatchShell
 from rehab_sim.ros_util import StartupError, declare_config, install_stop_handlers, stop_requested
 
 from .bus import ConfigurationError, MasterBus
@@ -193,8 +193,10 @@ class CanopenDriverNode(Node):
                                             contract.OBSERVER_TIMEOUT_S)
             self.create_subscription(ObserverProgress, contract.OBSERVER_PROGRESS,
                                      self._on_progress, contract.progress_qos())
-        self.create_subscription(SessionState, contract.SUPERVISOR_STATE, self._on_supervisor,
-                                 contract.latched_qos())
+        # The driver's own e-stop latch (supervisor/state and its liveliness, driver/estop,
+        # driver/reset), as sim_node's.
+        self._velocity: Any = np.zeros(len(self.hw.joints))
+        self.latch = LatchShell(self, self._set_estop, lambda: self._velocity)
         for i, ch in enumerate(self.hw.sensors):
             if ch.source == 'topic':
                 self.create_subscription(
@@ -259,10 +261,7 @@ class CanopenDriverNode(Node):
         self._target_seen = True
         self._target_stamp_ns = convert.time_to_ns(msg.header.stamp)
 
-    def _on_supervisor(self, msg: SessionState) -> None:
-        active = msg.state in (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
-        if active != self.master.estop:
-            self.get_logger().warning(f'supervisor e-stop {"on" if active else "off"}')
+    def _set_estop(self, active: bool) -> None:
         with self.bus.lock:
             self.master.estop = active
 
@@ -432,6 +431,7 @@ class CanopenDriverNode(Node):
             self._pace(executor, deadline)
 
     def _publish(self, state: CycleState, stamp: Any) -> None:
+        self._velocity = state.velocity
         out = self._msgs
         out.fill(_state_msg(state), stamp)
         self.pub_state.publish(out.state)
@@ -467,7 +467,8 @@ class CanopenDriverNode(Node):
                 self.master.monitor.late_cycles,
             'rejected_commands': st.commands_rejected, 'last_rejection': self._last_reject,
             'watchdog_trips': st.watchdog_trips, 'status_bits': st.status,
-            'estop': self.master.estop, 'holding': st.holding, 'drives': drives,
+            'estop': self.master.estop, 'estop_reason': self.latch.core.reason,
+            'holding': st.holding, 'drives': drives,
             'brakes': ''.join('1' if b else '0' for b in self.master.brakes),
             'emcy_count': len(self.bus.emcys), 'send_failures': self.bus.send_failures,
             'fault': fault.describe() if fault else '', 'bus_load': round(self.hw.bus_load, 3),

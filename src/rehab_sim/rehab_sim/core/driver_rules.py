@@ -16,6 +16,10 @@ ROS-free, numpy only, no clock: command ages come in as arguments. Moved out of
   without letting it fall, then hold it where it came to rest (the simulator's stop; the
   CANopen driver damps with :meth:`DriverLimits.safe_effort` and then holds with the brake
   or the drive's position loop).
+* :class:`DriverLatch` - the driver's own e-stop latch (issue 15): set by the supervisor's
+  ESTOP / FAULT, by the supervisor's disappearance and by the driver's own e-stop; released
+  only by an explicit reset with the limb at rest, never by a (restarted) supervisor
+  merely publishing a state that is not an e-stop.
 """
 
 from __future__ import annotations
@@ -31,8 +35,8 @@ from rehab_sim.core.robots import RobotSpec
 
 FloatArray = npt.NDArray[np.float64]
 
-__all__ = ['CommandGate', 'DriverLimits', 'EffortSource', 'RejectReason', 'Status',
-           'StopHold']
+__all__ = ['CommandGate', 'DriverLatch', 'DriverLimits', 'EffortSource', 'RejectReason',
+           'Status', 'StopHold']
 
 
 class Status(enum.IntFlag):
@@ -416,3 +420,89 @@ class StopHold:
         if not finite:
             tau = np.where(ok, tau, 0.0)
         return np.asarray(np.minimum(np.maximum(tau, -lim), lim), dtype=np.float64)
+
+
+class DriverLatch:
+    """The driver's e-stop latch: who may set it, and the only way to clear it.
+
+    Set (:meth:`trip`) by a supervisor state ESTOP / FAULT, by the loss of a supervisor that
+    had been seen (its liveliness lease expired: the process died or hangs in DDS), and by
+    the driver's own e-stop (a service or a hardware button topic). Cleared only by
+    :meth:`request_reset` with the limb at rest (every joint slower than ``rest_speed``);
+    when the supervisor still reports a safe state at that moment (its reset and its new
+    state travel on different DDS entities and may arrive in either order) the reset is
+    armed for ``arm_window`` s and the latch clears when the supervisor's next state that
+    is not ESTOP / FAULT arrives within that window, the limb still at rest. A supervisor
+    that merely publishes IDLE or READY (a restarted one) never clears it, and the loss of
+    the supervisor disarms a pending reset.
+
+    Pure: the caller passes the monotonic time ``now`` (s) and the joint speeds.
+    """
+
+    def __init__(self, rest_speed: float = 0.05, arm_window: float = 5.0) -> None:
+        if not rest_speed > 0.0 or not arm_window > 0.0:
+            raise ValueError(f'rest_speed {rest_speed!r} and arm_window {arm_window!r} '
+                             'must be > 0')
+        self.rest_speed = float(rest_speed)
+        self.arm_window = float(arm_window)
+        self.latched = False
+        self.reason = ''
+        self.trips = 0
+        self.supervisor_seen = False
+        self.supervisor_safe = False
+        self._armed_until: float | None = None
+
+    def trip(self, reason: str) -> bool:
+        """Latch (True when this call latched it); a pending reset is disarmed."""
+        self._armed_until = None
+        if self.latched:
+            return False
+        self.latched = True
+        self.reason = reason
+        self.trips += 1
+        return True
+
+    def at_rest(self, velocity: Sequence[float]) -> bool:
+        v = np.asarray(velocity, dtype=np.float64)
+        return bool(v.size == 0 or (np.isfinite(v).all() and np.max(np.abs(v)) < self.rest_speed))
+
+    def on_supervisor(self, safe: bool, now: float, velocity: Sequence[float]) -> str:
+        """A supervisor state (``safe``: ESTOP or FAULT); returns what changed ('' nothing)."""
+        self.supervisor_seen = True
+        self.supervisor_safe = bool(safe)
+        if safe:
+            return 'latched: supervisor e-stop' if self.trip('supervisor e-stop') else ''
+        if self.latched and self._armed_until is not None:
+            if now > self._armed_until:
+                self._armed_until = None
+                return ''
+            if self.at_rest(velocity):
+                return self._release('reset (armed) and the supervisor out of its e-stop')
+        return ''
+
+    def supervisor_lost(self) -> str:
+        """The supervisor's liveliness lease expired; returns what changed ('' nothing)."""
+        if not self.supervisor_seen:
+            return ''
+        self.supervisor_safe = True    # nobody vouches for the session any more
+        self._armed_until = None
+        return 'latched: supervisor lost' if self.trip('supervisor lost') else ''
+
+    def request_reset(self, now: float, velocity: Sequence[float]) -> tuple[bool, str]:
+        """An explicit reset: (accepted, message). Refused while the limb moves."""
+        if not self.latched:
+            return True, 'not latched'
+        if not self.at_rest(velocity):
+            return False, (f'reset refused: the limb is moving (|v| >= {self.rest_speed:g} '
+                           'rad/s | m/s)')
+        if self.supervisor_seen and self.supervisor_safe:
+            self._armed_until = now + self.arm_window
+            return True, (f'reset armed: released when the supervisor leaves its e-stop '
+                          f'(within {self.arm_window:g} s)')
+        return True, self._release('reset')
+
+    def _release(self, why: str) -> str:
+        self.latched = False
+        self._armed_until = None
+        reason, self.reason = self.reason, ''
+        return f'released ({why}; latched by {reason})'

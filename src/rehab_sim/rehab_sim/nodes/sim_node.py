@@ -86,6 +86,7 @@ from rehab_sim.core.patient import (
 from rehab_sim.core.robots import UnknownRobotError, get_robot, robot_names
 from rehab_sim.core.sim import FloatArray, SimConfig, SimConfigError, SimState, Simulator
 from rehab_sim.core.timing import LoopTiming
+from rehab_sim.driver_latch import LatchShell
 from rehab_sim.errors import DisturbanceError, MessageError
 from rehab_sim.ros_util import StartupError, declare_config, guard_shutdown, note_stop_request
 
@@ -316,9 +317,15 @@ class SimNode(Node):
                                      self._on_progress, contract.progress_qos())
         self.create_subscription(Disturbance, contract.DISTURBANCE, self._on_disturbance,
                                  contract.status_qos())
-        if not local_supervisor:   # the station process hands its supervisor's state over
-            self.create_subscription(SessionState, contract.SUPERVISOR_STATE,
-                                     self.on_supervisor, contract.latched_qos())
+        # The driver's own e-stop latch (supervisor/state, its liveliness, driver/estop,
+        # driver/reset); the station process hands its supervisor's state over itself.
+        self.latch = LatchShell(self, self.sim.set_estop, lambda: self.sim.state.velocity,
+                                subscribe=False)
+        if not local_supervisor:
+            self.create_subscription(
+                SessionState, contract.SUPERVISOR_STATE, self.on_supervisor,
+                contract.supervisor_state_qos(), event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=self.latch.on_liveliness))
         # 'sim/reset', not 'reset': the supervisor owns the station's 'reset' (e-stop reset).
         self.create_service(Trigger, 'sim/reset', self._on_reset)
         self.create_service(SetPatient, 'set_patient', self._on_set_patient)
@@ -513,10 +520,7 @@ class SimNode(Node):
 
     def on_supervisor(self, msg: SessionState) -> None:
         self._session_active = msg.state in _SESSION_STATES
-        active = msg.state in (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
-        if active != self.sim.estop:
-            self.get_logger().warning(f'supervisor e-stop {"on" if active else "off"}')
-        self.sim.set_estop(active)
+        self.latch.on_supervisor(msg)
         if msg.state == SessionState.STATE_RUNNING and self.sim.disturbances.origin is None:
             # The supervisor stamps on the robot clock in lock-step (the transition's tick);
             # in real time its stamp is wall time, so the current sim time is used instead.
@@ -624,6 +628,7 @@ class SimNode(Node):
             'rejected_commands': st.commands_rejected, 'last_rejection': self._last_reject,
             'watchdog_trips': st.watchdog_trips, 'ignored_targets': self._bad_targets,
             'status_bits': st.status, 'estop': self.sim.estop,
+            'estop_reason': self.latch.core.reason, 'estop_trips': self.latch.core.trips,
             'observer_wait_s': round(self._observer_wait_ns * 1e-9, 3),
             'slowest_observer': self._slowest_observer,
         }

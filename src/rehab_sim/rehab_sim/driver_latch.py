@@ -1,0 +1,106 @@
+"""The driver's own e-stop latch in ROS terms, shared by sim_node and canopen_driver_node.
+
+A thin shell around :class:`rehab_sim.core.driver_rules.DriverLatch` (docs/driver_contract.md,
+"The driver's e-stop latch"):
+
+* ``supervisor/state`` (``contract.supervisor_state_qos``: latched, with a liveliness lease
+  of ``contract.LIVELINESS_LEASE_S`` requested, so only a writer that offers one matches,
+  and only a reader that requests one is told of a lapse): ESTOP / FAULT latch the
+  driver; a supervisor that was seen and loses its lease (killed, hung in DDS) latches it
+  too;
+* ``driver/estop`` (std_srvs/Trigger) and the topic ``driver/estop_button``
+  (std_msgs/Empty, any message): the driver's own e-stop, for a hardware button or the
+  console, independent of the supervisor;
+* ``driver/reset`` (std_srvs/Trigger): the only release, with the limb at rest; the
+  supervisor calls it from its own ``reset``.
+
+The driver applies :attr:`LatchShell.latched` as its e-stop (the stop that holds).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.node import Node
+from std_msgs.msg import Empty
+from std_srvs.srv import Trigger
+
+from rehab_interfaces.msg import SessionState
+from rehab_sim import contract
+from rehab_sim.core.driver_rules import DriverLatch
+
+_SAFE_STATES = (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
+
+
+class LatchShell:
+    """Services, topics and liveliness of the driver's latch; ``apply(latched)`` on change.
+
+    ``velocity()`` gives the joints' newest measured speeds (rad/s | m/s) for the at-rest
+    rule. ``subscribe=False``: the node subscribes itself (it does more with each state, or the
+    supervisor lives in its process, the station) and calls :meth:`on_supervisor` and
+    :meth:`on_liveliness`.
+    """
+
+    def __init__(self, node: Node, apply: Callable[[bool], None],
+                 velocity: Callable[[], Sequence[float]], subscribe: bool = True,
+                 rest_speed: float = contract.DRIVER_REST_SPEED) -> None:
+        self.node = node
+        self.core = DriverLatch(rest_speed=rest_speed)
+        self._apply = apply
+        self._velocity = velocity
+        self._alive: int | None = None
+        if subscribe:
+            node.create_subscription(
+                SessionState, contract.SUPERVISOR_STATE, self.on_supervisor,
+                contract.supervisor_state_qos(),
+                event_callbacks=SubscriptionEventCallbacks(liveliness=self.on_liveliness))
+        node.create_service(Trigger, contract.DRIVER_ESTOP, self._srv_estop)
+        node.create_service(Trigger, contract.DRIVER_RESET, self._srv_reset)
+        node.create_subscription(Empty, contract.DRIVER_ESTOP_BUTTON, self._on_button,
+                                 contract.status_qos())
+
+    @property
+    def latched(self) -> bool:
+        return self.core.latched
+
+    def _changed(self, what: str) -> None:
+        if what:
+            self.node.get_logger().warning(f'driver e-stop {what}')
+            self._apply(self.core.latched)
+
+    def on_supervisor(self, msg: SessionState) -> None:
+        self._changed(self.core.on_supervisor(msg.state in _SAFE_STATES, time.monotonic(),
+                                              self._velocity()))
+
+    def on_liveliness(self, info: Any) -> None:
+        """The liveliness event of the ``supervisor/state`` reader."""
+        alive = int(info.alive_count)
+        before, self._alive = self._alive, alive
+        if alive == 0 and (before or 0) > 0:
+            self._changed(self.core.supervisor_lost())
+
+    def trip(self, reason: str) -> None:
+        if self.core.trip(reason):
+            self._changed(f'latched: {reason}')
+
+    def _on_button(self, msg: Empty) -> None:
+        self.trip('e-stop button (driver/estop_button)')
+
+    def _srv_estop(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        already = self.core.latched
+        self.trip('e-stop requested (driver/estop)')
+        res.success = True
+        res.message = 'driver e-stop already latched' if already else 'driver e-stop latched'
+        return res
+
+    def _srv_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        was = self.core.latched
+        res.success, res.message = self.core.request_reset(time.monotonic(), self._velocity())
+        if was and not self.core.latched:
+            self._changed(res.message)
+        elif not res.success or self.core.latched:
+            self.node.get_logger().info(f'driver/reset: {res.message}')
+        return res
