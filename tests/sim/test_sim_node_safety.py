@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray
 from std_srvs.srv import Trigger
 
 from rehab_interfaces.msg import EffortCommand, RobotState, SessionState
@@ -257,3 +258,39 @@ def test_lockstep_waits_for_the_target_once_targets_flow(graph: Graph, ros: RosC
     assert by_tick[stop_targets_at + 1].status & STATUS_MISS   # waited for the target
     assert by_tick[stop_targets_at + 5].deadline_misses >= 5
     assert not by_tick[stop_targets_at + 5].status & STATUS_WATCHDOG  # commands still flow
+
+
+def test_sim_reset_is_refused_while_a_session_runs(graph: Graph, ros: RosClient) -> None:
+    """sim/reset teleports the limb and sends robot time back to 0: never under a running
+    session (issue 15, the clock jump), only outside one."""
+    answer = _Answerer(ros, lambda s: _command(s, [0.0]))
+    sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
+                                    contract.supervisor_state_qos())
+    graph.start('sim_node', name='sim', params={'robot': 'elbow', 'patient': 'none',
+                                                'initial_position': [1.0]})
+    diags = ros.collector(DiagnosticArray, contract.DIAGNOSTICS, 10)
+
+    def sim_sees(active: bool) -> None:
+        # the sim's /diagnostics tell when it has the state (no ordering between a topic
+        # and a service request)
+        n0 = len(diags)
+        ros.spin_until(lambda: any(kv.key == 'session_active' and kv.value == str(active)
+                                   for d in diags[n0:] for st in d.status
+                                   for kv in st.values), timeouts.MESSAGE + 2.0,
+                       f'the sim to see session_active {active}')
+
+    _states_until(ros, answer.states, 20)
+    for state in (SessionState.STATE_RUNNING, SessionState.STATE_ASSISTING,
+                  SessionState.STATE_PAUSED):
+        sup.publish(SessionState(state=state))
+        sim_sees(True)
+        res = ros.call(Trigger, 'sim/reset')
+        assert not res.success and 'session is running' in res.message, res.message
+    tick = answer.states[-1].tick
+    _states_until(ros, answer.states, tick + 20)
+    assert all(b.tick > a.tick for a, b in zip(answer.states, answer.states[1:],
+                                                strict=False)), 'robot time went back'
+    sup.publish(SessionState(state=SessionState.STATE_DONE))
+    sim_sees(False)
+    res = ros.call(Trigger, 'sim/reset')
+    assert res.success, res.message

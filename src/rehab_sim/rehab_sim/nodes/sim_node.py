@@ -533,6 +533,14 @@ class SimNode(Node):
                     f'disturbance schedule starts at sim time {origin:.3f} s (session start)')
 
     def _on_reset(self, req: Trigger.Request, res: Trigger.Response) -> Trigger.Response:
+        if self._session_active:
+            # A reset teleports the limb and sends robot time back to 0 under a running
+            # controller and supervisor (issue 15): only outside a session.
+            res.success = False
+            res.message = ('sim/reset refused: a session is running (stop it or e-stop '
+                           'first)')
+            self.get_logger().warning(res.message)
+            return res
         self.sim.reset()
         self._noise_pending = self.sim.config.patient_noise_from_start
         self._answered_tick = -1
@@ -629,6 +637,7 @@ class SimNode(Node):
             'watchdog_trips': st.watchdog_trips, 'ignored_targets': self._bad_targets,
             'status_bits': st.status, 'estop': self.sim.estop,
             'estop_reason': self.latch.core.reason, 'estop_trips': self.latch.core.trips,
+            'session_active': self._session_active,
             'observer_wait_s': round(self._observer_wait_ns * 1e-9, 3),
             'slowest_observer': self._slowest_observer,
         }
