@@ -50,7 +50,7 @@ class UiConfig:
     trajectory_node: str = _p('trajectory', 'node name of the trajectory node')
     controller_node: str = _p('controller', 'node name of the controller')
     recorder_node: str = _p('recorder', 'node name of the recorder')
-    driver_estop: str = _p('sim/estop', "the driver's own e-stop service (std_srvs/Trigger), "
+    driver_estop: str = _p('driver/estop', "the driver's own e-stop service (std_srvs/Trigger), "
                            'called beside the supervisor when it exists')
     rest_velocity: float = _p(0.05, "supervisor's at-rest bound for reset", 'rad/s | m/s',
                               (1e-6, 10.0))
