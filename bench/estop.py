@@ -6,13 +6,17 @@ mode (elbow, 1 kHz, no virtual patient so the arm is at rest) and ``supervisor_n
 process plays the controller: it answers every RobotState with a zero EffortCommand of the
 same tick (so the supervisor sees a live controller), and runs the trials.
 
-Two triggers, ``--trials`` each:
+Three triggers, ``--trials`` each:
 
 * ``service``: call ``estop`` (std_srvs/Trigger) on the supervisor; t0 = just before the
   request is handed to rclpy;
 * ``limit``: answer one RobotState with an EffortCommand beyond the supervisor's effort
   limit (10 x the robot limit); t0 = just before that publish. The supervisor latches
-  ESTOP on the commanded-effort check (``limit violation`` path).
+  ESTOP on the commanded-effort check (``limit violation`` path);
+* ``driver``: call the driver's own ``driver/estop`` (std_srvs/Trigger) on the sim (issue
+  15: the driver owns its latch; the console's E-STOP calls it beside the supervisor's):
+  one hop, no supervisor in the path. The supervisor then latches ESTOP on the driver's
+  STATUS_ESTOP (the ``_sup`` figure of this trigger is that echo).
 
 What is measured (t1): the arrival here of the first ``robot_state`` whose ``status`` has
 ``STATUS_ESTOP``. The sim sets that bit on the tick it steps with safe torque after the
@@ -45,6 +49,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from common import ROOT, Output, percentile  # noqa: E402
 
 sys.path.insert(0, str(ROOT))
+
+
+#: The e-stop triggers, in the order each round runs them.
+TRIGGERS = ('service', 'limit', 'driver')
 
 
 def run(trials: int, log_dir: Path, robot_name: str, seed: int) -> dict[str, Any]:
@@ -105,6 +113,7 @@ def run(trials: int, log_dir: Path, robot_name: str, seed: int) -> dict[str, Any
                              contract.latched_qos())
     estop = node.create_client(Trigger, 'estop')
     reset = node.create_client(Trigger, 'reset')
+    driver_estop = node.create_client(Trigger, contract.DRIVER_ESTOP)
 
     def spin_until(pred: Any, timeout: float, what: str) -> None:
         end = time.monotonic() + timeout
@@ -118,15 +127,17 @@ def run(trials: int, log_dir: Path, robot_name: str, seed: int) -> dict[str, Any
         spin_until(fut.done, timeout, f'{client.srv_name} answer')
         return fut.result()
 
-    out: dict[str, Any] = {'service': [], 'limit': [], 'service_sup': [], 'limit_sup': [],
-                           'failed': 0}
+    out: dict[str, Any] = {'failed': 0}
+    for trigger in TRIGGERS:
+        out[trigger], out[trigger + '_sup'] = [], []
     try:
         graph.start('sim_node', name='sim', params={
             'robot': robot_name, 'mode': 'realtime', 'patient': 'none'})
         graph.start('supervisor_node', name='supervisor', params={'robot': robot_name})
         spin_until(lambda: estop.service_is_ready() and reset.service_is_ready()
-                   and st['last_tick'] > 500, 60.0, 'sim ticking and supervisor services')
-        order = ['service', 'limit'] * trials
+                   and driver_estop.service_is_ready() and st['last_tick'] > 500, 60.0,
+                   'sim ticking, supervisor and driver services')
+        order = list(TRIGGERS) * trials
         for trigger in order:
             # Back to a clear state: supervisor out of ESTOP, sim states without the bit.
             for _ in range(50):
@@ -146,9 +157,10 @@ def run(trials: int, log_dir: Path, robot_name: str, seed: int) -> dict[str, Any
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.002)
             st['estop_seen'] = st['sup_seen'] = None
-            if trigger == 'service':
+            if trigger in ('service', 'driver'):
                 st['t0'] = time.monotonic_ns()
-                fut = estop.call_async(Trigger.Request())
+                fut = (estop if trigger == 'service' else driver_estop).call_async(
+                    Trigger.Request())
             else:
                 st['t0'] = None
                 st['arm'] = 'limit'
@@ -185,7 +197,7 @@ def main() -> int:
     out = Output('estop', args.quick)
     with tempfile.TemporaryDirectory(prefix='rehab-bench-estop-') as tmp:
         res = run(args.trials, Path(tmp), args.robot, args.seed)
-    for trigger in ('service', 'limit'):
+    for trigger in TRIGGERS:
         lat, sup = res[trigger], res[trigger + '_sup']
         p50, p99, mx = percentile(lat, 50), percentile(lat, 99), max(lat, default=float('nan'))
         print(f'e-stop {trigger:<8} n={len(lat):<5} to sim safe torque: p50 {p50:.3f}  p99 '

@@ -194,9 +194,10 @@ class CanopenDriverNode(Node):
             self.create_subscription(ObserverProgress, contract.OBSERVER_PROGRESS,
                                      self._on_progress, contract.progress_qos())
         # The driver's own e-stop latch (supervisor/state and its liveliness, driver/estop,
-        # driver/reset), as sim_node's.
+        # driver/reset), as sim_node's: in real time on a thread of its own.
         self._velocity: Any = np.zeros(len(self.hw.joints))
-        self.latch = LatchShell(self, self._set_estop, lambda: self._velocity)
+        self.latch = LatchShell(self, self._set_estop, lambda: self._velocity,
+                                thread=not self.lockstep)
         for i, ch in enumerate(self.hw.sensors):
             if ch.source == 'topic':
                 self.create_subscription(
@@ -218,6 +219,7 @@ class CanopenDriverNode(Node):
             self.bus.connect()
             self.bus.configure(log=self.get_logger().info)
         except (ConfigurationError, OSError, ValueError) as exc:
+            self.latch.shutdown()   # its thread must end before the process does
             self.bus.shutdown()
             raise StartupError(f'{self.get_name()}: {exc}') from None
         self.get_logger().info(
@@ -480,6 +482,7 @@ class CanopenDriverNode(Node):
         self.pub_diag.publish(arr)
 
     def shutdown(self) -> None:
+        self.latch.shutdown()
         self.bus.shutdown()
 
 

@@ -319,13 +319,12 @@ class SimNode(Node):
                                  contract.status_qos())
         # The driver's own e-stop latch (supervisor/state, its liveliness, driver/estop,
         # driver/reset); the station process hands its supervisor's state over itself.
+        # Real time: on a thread of its own, so that no backlog of the loop delays a stop.
         self.latch = LatchShell(self, self.sim.set_estop, lambda: self.sim.state.velocity,
-                                subscribe=False)
-        if not local_supervisor:
-            self.create_subscription(
-                SessionState, contract.SUPERVISOR_STATE, self.on_supervisor,
-                contract.supervisor_state_qos(), event_callbacks=SubscriptionEventCallbacks(
-                    liveliness=self.latch.on_liveliness))
+                                subscribe=not local_supervisor, thread=not self.lockstep)
+        if not local_supervisor:   # the session's state, for the sim's own bookkeeping
+            self.create_subscription(SessionState, contract.SUPERVISOR_STATE,
+                                     self._on_session, contract.latched_qos())
         # 'sim/reset', not 'reset': the supervisor owns the station's 'reset' (e-stop reset).
         self.create_service(Trigger, 'sim/reset', self._on_reset)
         self.create_service(SetPatient, 'set_patient', self._on_set_patient)
@@ -519,8 +518,16 @@ class SimNode(Node):
             self.get_logger().info(f'{writer} publisher alive again')
 
     def on_supervisor(self, msg: SessionState) -> None:
-        self._session_active = msg.state in _SESSION_STATES
+        """A state of the supervisor in this process (the station): latch and session."""
         self.latch.on_supervisor(msg)
+        self._on_session(msg)
+
+    def destroy_node(self) -> None:
+        self.latch.shutdown()
+        super().destroy_node()
+
+    def _on_session(self, msg: SessionState) -> None:
+        self._session_active = msg.state in _SESSION_STATES
         if msg.state == SessionState.STATE_RUNNING and self.sim.disturbances.origin is None:
             # The supervisor stamps on the robot clock in lock-step (the transition's tick);
             # in real time its stamp is wall time, so the current sim time is used instead.
