@@ -194,6 +194,19 @@ def test_limits_and_rejections(graph: Graph, ros: RosClient,
         assert all(abs(e) <= lim for e, lim in zip(s.effort, robot.effort_limit, strict=True))
 
 
+def _reset_at_rest(ros: RosClient, loop: Any) -> Any:
+    """driver/reset once every joint is at rest (it is refused while one moves): a therapist
+    presses reset after the limb has settled, not while the stop still brakes it."""
+    n0 = len(loop.states)
+
+    def settled() -> bool:
+        recent = loop.states[max(n0, len(loop.states) - 20):]
+        return len(recent) == 20 and all(
+            max(abs(v) for v in st.velocity) < 0.5 * contract.DRIVER_REST_SPEED for st in recent)
+    ros.spin_until(settled, timeouts.MESSAGE, 'the limb at rest in the stop (20 states)')
+    return ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND)
+
+
 def test_estop_and_reset(graph: Graph, ros: RosClient,
                          driver: tuple[str, dict[str, Any]]) -> None:
     sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
@@ -212,7 +225,7 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
     loop.next_states(300)
     assert all(s.status & ESTOP for s in loop.states[n0:]), 'released without a reset'
     # ... only driver/reset with the limb at rest does, and the commands apply again.
-    res = ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND)
+    res = _reset_at_rest(ros, loop)
     assert res.success, res.message
     loop.wait(lambda s: not s.status & ESTOP and not s.status & WATCHDOG,
               'e-stop released by driver/reset')
@@ -221,7 +234,8 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
     assert res.success, res.message
     first = loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP from driver/estop')
     _check_stop_holds(_stop_states(loop, first, 0.5, ESTOP), robot, 'driver/estop')
-    assert ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND).success
+    res = _reset_at_rest(ros, loop)
+    assert res.success, res.message
     loop.wait(lambda s: not s.status & ESTOP, 'released again')
     button = ros.node.create_publisher(Empty, contract.DRIVER_ESTOP_BUTTON,
                                        contract.status_qos())
@@ -229,7 +243,8 @@ def test_estop_and_reset(graph: Graph, ros: RosClient,
                    'the driver subscribed to driver/estop_button')
     button.publish(Empty())
     loop.wait(lambda s: s.status & ESTOP, 'STATUS_ESTOP from driver/estop_button')
-    assert ros.call(Trigger, contract.DRIVER_RESET, resend_every=timeouts.SERVICE_RESEND).success
+    res = _reset_at_rest(ros, loop)
+    assert res.success, res.message
     res = ros.call(Trigger, 'sim/reset')
     assert res.success
     assert proc.stop() == 0

@@ -67,3 +67,49 @@ def test_run_time_changes_validated_old_value_kept(graph: Graph, ros: RosClient)
     assert not frozen[0].successful and 'cannot change while running' in frozen[0].reason
     modes = set_params(ros, double_array('modes.pd_kp', [-1.0]))
     assert not modes[0].successful
+
+
+def double(name: str, value: float) -> Parameter:
+    return Parameter(name=name, value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE,
+                                                     double_value=value))
+
+
+def test_gains_stay_near_their_session_start_values_while_a_session_runs(
+        graph: Graph, ros: RosClient) -> None:
+    """Issue 15: feedback_gain 1e6 while RUNNING made the elbow buzz at +-1.2 N*m."""
+    from test_control_plant import LockstepPlant
+
+    from rehab_interfaces.msg import SessionState
+    from rehab_sim import contract
+
+    graph.start('controller_node', name='controller',
+                params={'robot': 'elbow', 'controller': 'free_regressor',
+                        'gains.feedback_gain': [100.0]})
+    sup = ros.node.create_publisher(SessionState, contract.SUPERVISOR_STATE,
+                                    contract.latched_qos())
+    ros.wait_for_subscriber(contract.ROBOT_STATE)
+    ros.wait_for_publisher(contract.EFFORT_COMMAND)
+    plant = LockstepPlant(ros, ['elbow'], 1000.0, start=[0.05], robot='elbow')
+
+    def enter(state: int) -> None:
+        sup.publish(SessionState(state=state, mode=SessionState.MODE_ACTIVE_ASSIST))
+        ros.spin_until(lambda: plant.step().state == state, timeouts.MESSAGE,
+                       f'the controller obeying state {state}')
+
+    enter(SessionState.STATE_RUNNING)
+    huge = set_params(ros, double_array('gains.feedback_gain', [1e6]))
+    assert not huge[0].successful
+    assert 'feedback_gain[0] = 1e+06 is 1e+04 x its value 100 at the start' in huge[0].reason
+    assert get_array(ros, 'gains.feedback_gain') == [100.0]
+    assert set_params(ros, double_array('gains.feedback_gain', [150.0]))[0].successful
+    # bounded against the session's start, not the last value: no walking up in steps
+    walk = set_params(ros, double_array('gains.feedback_gain', [250.0]))
+    assert not walk[0].successful and 'x its value 100' in walk[0].reason
+    zero = set_params(ros, double_array('gains.arm_weight_moment', [0.5]))   # from 0: no ratio
+    assert not zero[0].successful and 'arm_weight_moment[0]' in zero[0].reason
+    assert set_params(ros, double_array('gains.effort_limit', [0.3]))[0].successful  # less torque
+    blend = set_params(ros, double('modes.blend_time', 5.0))
+    assert not blend[0].successful and 'modes.blend_time' in blend[0].reason
+    enter(SessionState.STATE_IDLE)   # between sessions any valid value again
+    assert set_params(ros, double_array('gains.feedback_gain', [300.0]))[0].successful
+    assert get_array(ros, 'gains.feedback_gain') == [300.0]

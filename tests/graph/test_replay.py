@@ -170,3 +170,23 @@ def test_bad_bag_exits_2(graph: Graph, tmp_path: Path) -> None:
         raise AssertionError('replay_node did not exit: ' + proc.log()) from None
     assert code == 2, proc.log()
     assert f'{garbage}: not an MCAP file' in proc.log()
+
+
+def test_replay_refuses_to_join_a_live_graph(graph: Graph, ros: RosClient,
+                                             tmp_path: Path) -> None:
+    """Issue 15: replayed robot_state / supervisor/state would reach a live controller and
+    driver; replay starts only on a domain of its own, or when asked to."""
+    bag = tmp_path / 'session'
+    make_bag(bag)
+    ros.node.create_publisher(RobotState, f'{NS}/robot_state', contract.control_qos())  # a driver
+    proc = start_replay(graph, bag, live_check=timeouts.DISCOVERY)
+    try:
+        code = proc.popen.wait(timeouts.NODE_START + timeouts.DISCOVERY)
+    except subprocess.TimeoutExpired:
+        raise AssertionError('replay_node joined the live graph: ' + proc.log()) from None
+    assert code == 2, proc.log()
+    assert 'a live graph is on this ROS domain: other nodes publish /station1/robot_state' \
+        in proc.log()
+    asked = start_replay(graph, bag, live_check=1.0, into_live_graph=True)
+    ros.spin_until(lambda: 'replaying' in asked.log(), timeouts.NODE_START, 'the replay start')
+    assert asked.stop() == 0, asked.log()

@@ -85,13 +85,20 @@ def _build_sim(params: Mapping[str, Any]) -> Any:
 
 
 def _build_player(params: Mapping[str, Any], spec: Any) -> tuple[Any, Any, tuple[str, ...]]:
-    from rehab_control.core.player import TrajectoryConfig, TrajectoryPlayer, load_taught
+    from rehab_control.core.player import (
+        TrajectoryConfig,
+        TrajectoryPlayer,
+        load_taught,
+        patient_limits,
+    )
     from rehab_sim.ros_util import build_config
 
     cfg = build_config(TrajectoryConfig, _own(params))
     names = tuple(spec.task_names if cfg.space == 'task' else spec.joint_names)
-    taught = load_taught(Path(cfg.path_file), len(spec.joint_names)) if cfg.path_file else []
-    return TrajectoryPlayer(cfg, len(names), taught), cfg, names
+    limits = patient_limits(cfg, spec)
+    taught = (load_taught(Path(cfg.path_file), len(spec.joint_names), limits)
+              if cfg.path_file else [])
+    return TrajectoryPlayer(cfg, len(names), taught, limits), cfg, names
 
 
 def _build_runtime(params: Mapping[str, Any], spec: Any) -> tuple[Any, float]:

@@ -21,11 +21,12 @@ import numpy as np
 
 from rehab_control.core import trajectories as tr
 from rehab_control.core.notes import NoteTrajectory, choose_blocked, default_song_path, load_song
+from rehab_control.core.patient_limits import PatientLimits
 from rehab_control.core.supervisor import State
 from rehab_control.errors import SongError, TrajectoryError
 
 __all__ = ['KINDS', 'Phase', 'PlayerOutput', 'TrajectoryConfig', 'TrajectoryPlayer',
-           'build_generator', 'load_taught', 'segment_of']
+           'build_generator', 'load_taught', 'patient_limits', 'segment_of']
 
 KINDS = ('sinusoid', 'min_jerk', 'point_to_point', 'random_targets', 'centre_out',
          'waypoints', 'notes', 'hold')
@@ -96,6 +97,13 @@ class TrajectoryConfig:
                            (0.1, 1000.0))
     # hold
     position: tuple[float, ...] = _p((), 'hold position; empty = current position', 'rad | m')
+    # the patient's limits (rehab_control.core.patient_limits; joint space)
+    rom_lower: tuple[float, ...] = _p((), "patient's range of motion, lower end per joint; "
+                                      "empty = the robot's joint limit", 'rad | m')
+    rom_upper: tuple[float, ...] = _p((), "patient's range of motion, upper end per joint; "
+                                      "empty = the robot's joint limit", 'rad | m')
+    max_speed: tuple[float, ...] = _p((), "patient's speed limit per joint; empty = the "
+                                      "robot's velocity limit", 'rad/s | m/s')
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -106,6 +114,18 @@ class TrajectoryConfig:
             raise ValueError(f'waypoint_mode {self.waypoint_mode!r}: back_and_forth | cycle')
         if self.kind == 'notes' and self.space != 'joint':
             raise ValueError('kind notes is a joint-space generator (FINGER)')
+        if self.space != 'joint' and (self.rom_lower or self.rom_upper or self.max_speed):
+            raise ValueError('rom_lower / rom_upper / max_speed are per joint: space joint')
+
+
+def patient_limits(cfg: TrajectoryConfig, spec: Any) -> PatientLimits | None:
+    """The session's limits of ``cfg`` on robot ``spec`` (None in task space).
+
+    Raises TrajectoryError naming the joint when a limit reaches beyond the robot's."""
+    if cfg.space != 'joint':
+        return None
+    return PatientLimits.build(spec.joint_names, spec.lower, spec.upper, spec.velocity_limit,
+                               cfg.rom_lower, cfg.rom_upper, cfg.max_speed)
 
 
 def _vec(values: tuple[float, ...], n: int, name: str) -> np.ndarray:
@@ -193,8 +213,9 @@ def segment_of(gen: Any, t: float) -> int:
     return 0
 
 
-def load_taught(path: Path, n: int) -> list[np.ndarray]:
-    """Taught points from a YAML path file ``{robot, joints, points: [[...], ...]}``."""
+def load_taught(path: Path, n: int, limits: PatientLimits | None = None) -> list[np.ndarray]:
+    """Taught points from a YAML path file ``{robot, joints, points: [[...], ...]}``; with
+    ``limits`` a point outside the patient's range of motion is refused."""
     import yaml
 
     try:
@@ -208,6 +229,9 @@ def load_taught(path: Path, n: int) -> list[np.ndarray]:
         arr = np.asarray(p, dtype=float) if isinstance(p, list) else np.array([])
         if arr.shape != (n,) or not np.all(np.isfinite(arr)):
             raise TrajectoryError(f'{path}: point {i} is not {n} finite numbers: {p!r}')
+        bad = limits.check_point(arr, f'point {i}') if limits is not None else ''
+        if bad:
+            raise TrajectoryError(f'{path}: {bad}')
         pts.append(arr)
     return pts
 
@@ -247,12 +271,20 @@ class TrajectoryPlayer:
     so the target never jumps. Not running: the target holds the current position
     (``active`` false); paused: the pause position; finished: the generator's end
     (``progress`` 1).
+
+    ``limits`` (the patient's, :func:`patient_limits`): a path that leaves them is refused at
+    the start, and every target of the running exercise is clamped into them (``clamped``
+    counts those ticks). The holds (idle: where the limb is; paused; finished: the checked
+    end) are not moved: they ask for no motion.
     """
 
     def __init__(self, cfg: TrajectoryConfig, n: int,
-                 taught: list[np.ndarray] | None = None) -> None:
+                 taught: list[np.ndarray] | None = None,
+                 limits: PatientLimits | None = None) -> None:
         self.cfg = cfg
         self.n = n
+        self.limits = limits
+        self.clamped = 0
         self.taught: list[np.ndarray] = list(taught or [])
         self.phase = Phase.IDLE
         self.start_requested = False
@@ -323,7 +355,23 @@ class TrajectoryPlayer:
 
     # -- one tick ------------------------------------------------------------------------------
     def step(self, t: float, current: np.ndarray) -> PlayerOutput:
-        """The target at robot time ``t`` (s) with the robot at ``current``."""
+        """The target at robot time ``t`` (s) with the robot at ``current``, inside the
+        patient's limits."""
+        out = self._step(t, current)
+        if self.limits is None or not out.active:
+            return out     # holding where the limb is (or the checked end) asks nothing
+        pos, vel, acc, changed = self.limits.clamp(out.position, out.velocity, out.acceleration)
+        if not changed:
+            return out
+        self.clamped += 1
+        event = out.event
+        if self.clamped == 1 and not event:
+            event = (f"target clamped into the patient's limits at t = {t:.3f} s (counted "
+                     f'in clamped)')
+        return PlayerOutput(pos, vel, acc, out.active, out.progress, out.segment,
+                            out.session_time, event, out.failed)
+
+    def _step(self, t: float, current: np.ndarray) -> PlayerOutput:
         self.last_t, self.last_current = t, current
         event, failed = '', False
         if self.start_requested:
@@ -331,6 +379,10 @@ class TrajectoryPlayer:
             try:
                 self.gen = build_generator(self.cfg, self.n, current, self.taught,
                                            self._song)
+                bad = (self.limits.check_generator(self.gen, self.cfg.kind)
+                       if self.limits is not None else '')
+                if bad:
+                    raise TrajectoryError(f"{bad}: refused by the patient's limits")
             except (TrajectoryError, SongError, ValueError) as exc:
                 event, failed = f'cannot start the {self.cfg.kind} trajectory: {exc}', True
                 self.gen = None

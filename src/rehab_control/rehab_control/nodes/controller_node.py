@@ -36,6 +36,7 @@ from std_srvs.srv import Trigger
 
 from rehab_control import convert
 from rehab_control.core.base import Controller
+from rehab_control.core.gain_rules import ACTIVE_STATES, check_session_change
 from rehab_control.core.modes import ModeConfig, ModePolicy
 from rehab_control.core.registry import CONTROLLERS
 from rehab_control.core.runtime import BlockedNote, ControllerRuntime
@@ -115,6 +116,10 @@ class ControllerNode(Node):
             self.controller, name, self.policy, self.spec.name, self.limit.tolist(),
             float(self.spec.control_rate), time.perf_counter, self.blocked_lead,
             self.blocked_lag)
+        # The gains and modes at the start of the running session (None: no session runs);
+        # while one runs, changes stay near them (rehab_control.core.gain_rules).
+        self._session_gains: Any = None
+        self._session_modes: Any = None
         self.gains = LiveConfig(self, self.cls.config_type, config, self._apply_gains, 'gains.')
         self.modes = LiveConfig(self, ModeConfig, mode_config, self._apply_modes, 'modes.')
         self.add_on_set_parameters_callback(self._refuse_frozen)
@@ -178,6 +183,8 @@ class ControllerNode(Node):
         the mode policy transfers bumplessly."""
         try:
             self._check_gains(config)
+            if self._session_gains is not None:
+                check_session_change(self._session_gains, config, 'gains.')
             new = self.cls(config, self.n)
         except ConfigError as exc:
             raise ValueError(str(exc)) from exc
@@ -190,6 +197,8 @@ class ControllerNode(Node):
         self.policy.mark_discontinuity()
 
     def _apply_modes(self, config: ModeConfig) -> None:
+        if self._session_modes is not None:
+            check_session_change(self._session_modes, config, 'modes.')
         self.policy.configure(config, self._prismatic)
 
     def _refuse_frozen(self, params: list[Any]) -> SetParametersResult:
@@ -253,6 +262,10 @@ class ControllerNode(Node):
         previous = rt.sup_state
         if rt.set_supervisor(state, mode):
             self.get_logger().info('controller fault cleared by the supervisor reset')
+        if state not in ACTIVE_STATES:
+            self._session_gains = self._session_modes = None
+        elif self._session_gains is None:
+            self._session_gains, self._session_modes = self.gains.current, self.modes.current
         if state is State.DONE and previous is not State.DONE:
             self.save_state()
 

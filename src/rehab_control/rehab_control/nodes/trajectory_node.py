@@ -35,6 +35,7 @@ from rehab_control.core.player import (
     TrajectoryPlayer,
     build_generator,
     load_taught,
+    patient_limits,
 )
 from rehab_control.core.samples import RobotSample
 from rehab_control.core.supervisor import State
@@ -68,11 +69,13 @@ class TrajectoryNode(Node):
             self.names = tuple(self.spec.joint_names)
         self.n = len(self.names)
         self.taught: list[np.ndarray] = []
-        if self.cfg.path_file:
-            try:
-                self.taught = load_taught(Path(self.cfg.path_file), len(self.spec.joint_names))
-            except TrajectoryError as exc:
-                raise StartupError(str(exc)) from exc
+        try:
+            self.limits = patient_limits(self.cfg, self.spec)
+            if self.cfg.path_file:
+                self.taught = load_taught(Path(self.cfg.path_file), len(self.spec.joint_names),
+                                          self.limits)
+        except TrajectoryError as exc:
+            raise StartupError(str(exc)) from exc
         mid = 0.5 * (np.asarray(self.spec.lower) + np.asarray(self.spec.upper))
         probe = mid if self.cfg.space == 'joint' else np.zeros(self.n)
         try:  # a bad parameter combination fails at start-up, not at the session start
@@ -81,7 +84,7 @@ class TrajectoryNode(Node):
             if not (self.cfg.kind == 'waypoints' and not self.cfg.points and not self.taught):
                 raise StartupError(f'trajectory {self.cfg.kind}: {exc}') from exc
         self.space = Target.SPACE_TASK if self.cfg.space == 'task' else Target.SPACE_JOINT
-        self.player = TrajectoryPlayer(self.cfg, self.n, self.taught)
+        self.player = TrajectoryPlayer(self.cfg, self.n, self.taught, self.limits)
         self.targets = convert.TargetMessages(self.space, self.names, self.cfg.trial,
                                               self.cfg.kind)
         self.last_sample: RobotSample | None = None
@@ -152,10 +155,14 @@ class TrajectoryNode(Node):
 
     def _srv_teach(self, req: TeachPoint.Request, res: TeachPoint.Response
                    ) -> TeachPoint.Response:
-        if self.last_sample is None:
+        p = None if self.last_sample is None else self.last_sample.position.copy()
+        bad = ('' if p is None or self.limits is None else
+               self.limits.check_point(p, f'point {len(self.taught) + 1}'))
+        if p is None:
             res.success, res.message = False, 'no robot_state received yet'
+        elif bad:
+            res.success, res.message = False, f"{bad}: not recorded (the patient's limits)"
         else:
-            p = self.last_sample.position.copy()
             self.taught.append(p)
             self.player.taught = self.taught
             res.success = True
@@ -184,7 +191,7 @@ class TrajectoryNode(Node):
 
     def _srv_load(self, req: PathFile.Request, res: PathFile.Response) -> PathFile.Response:
         try:
-            self.taught = load_taught(Path(req.path), len(self.spec.joint_names))
+            self.taught = load_taught(Path(req.path), len(self.spec.joint_names), self.limits)
             self.player.taught = self.taught
         except TrajectoryError as exc:
             res.success, res.message = False, str(exc)

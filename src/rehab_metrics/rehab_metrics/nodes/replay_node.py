@@ -15,7 +15,12 @@ Services, private to the node (``/replay/pause``; the supervisor owns the global
 (``at_end:=exit``, exit code 0), stay idle (``idle``), or start over (``loop:=true``).
 Parameters: ``bag``, ``rate``, ``loop``, ``topics`` (patterns; default all), ``start_offset``
 (s), ``start_paused``, ``wait_for_subscribers`` (s), ``publish_clock``, ``clock_rate``,
-``at_end``.
+``at_end``, ``live_check`` (s), ``into_live_graph``.
+
+Replay refuses to start (exit 2) when another node on the domain publishes a replayed
+``robot_state``, ``supervisor/state``, ``effort_command`` or ``target``: a live graph,
+whose controller and driver would take the recorded states and commands. Replay on a
+domain of its own, or set ``into_live_graph:=true``.
 """
 
 from __future__ import annotations
@@ -49,6 +54,8 @@ from rehab_sim.ros_util import StartupError, declare_config, run_node
 AT_END = ('exit', 'idle')
 #: A publication later than this against the schedule is counted (and reported at the end).
 LATE_NS = 5_000_000
+#: Topics (last name) whose other publishers mean a live graph (replay refuses to join it).
+_LIVE_TOPICS = frozenset({contract.ROBOT_STATE, contract.EFFORT_COMMAND, contract.TARGET})
 
 
 @dataclass(frozen=True)
@@ -74,6 +81,13 @@ class ReplayConfig:
                        'a matched subscriber', 'unit': 's', 'range': (0.0, 3600.0)})
     at_end: str = field(default='exit', metadata={
         'description': 'at the end of the bag (without loop): exit or idle'})
+    live_check: float = field(default=1.0, metadata={
+        'description': 'at start, look this long for a live graph on this domain (another '
+                       'publisher of a replayed control or state topic)', 'unit': 's',
+        'range': (0.0, 60.0)})
+    into_live_graph: bool = field(default=False, metadata={
+        'description': 'replay even into a live graph (its controller and driver would get '
+                       'the recorded states and commands); refused otherwise'})
 
     def __post_init__(self) -> None:
         if not self.bag:
@@ -145,6 +159,8 @@ class ReplayNode(Node):
             self._pubs[topic] = self.create_publisher(cls, topic, qos)
         if not self._pubs:
             raise StartupError(f'{cfg.bag}: no topic to replay (topics={list(cfg.topics)})')
+        if not cfg.into_live_graph:
+            self._refuse_a_live_graph(cfg.live_check)
         self._clock_pub = (self.create_publisher(Clock, contract.CLOCK, contract.clock_qos())
                            if cfg.publish_clock else None)
         self._cond = threading.Condition()
@@ -162,6 +178,25 @@ class ReplayNode(Node):
         self.get_logger().info(
             f'replaying {len(self._pubs)} topics of {cfg.bag} ({span:.1f} s) at rate '
             f'{cfg.rate}' + (' (paused)' if self._paused else ''))
+
+    def _refuse_a_live_graph(self, look_s: float) -> None:
+        """StartupError when another node publishes one of the replayed control or state
+        topics: the recorded states and commands would reach a live controller and driver
+        (issue 15). Graph queries need no spinning; discovery takes up to ``look_s``."""
+        watched = [t for t in self._pubs if t.rsplit('/', 1)[-1] in _LIVE_TOPICS
+                   or t.endswith('/' + contract.SUPERVISOR_STATE)]
+        deadline = time.monotonic() + look_s
+        while watched:
+            live = [t for t in watched if self.count_publishers(t) > 1]   # 1: our own
+            if live:
+                raise StartupError(
+                    f'a live graph is on this ROS domain: other nodes publish '
+                    f'{", ".join(live)}; replaying {self.config.bag} into it would hand its '
+                    f'controller and driver the recorded states and commands. Use another '
+                    f'ROS_DOMAIN_ID, or into_live_graph:=true if that is meant')
+            if time.monotonic() >= deadline:
+                return
+            time.sleep(0.05)
 
     # -- services --------------------------------------------------------------------------
 
