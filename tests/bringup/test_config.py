@@ -392,3 +392,35 @@ def test_the_canopen_driver_replaces_the_sim_with_emulated_drives_and_the_driver
         trial_graph(p.trials[0], driver='canopen-emulated', shape='station')
     with pytest.raises(ValueError, match='driver'):
         trial_graph(p.trials[0], driver='ethercat')
+
+
+def test_the_patients_range_reaches_the_supervisor_and_the_in_process_monitor(
+        tmp_path: Path) -> None:
+    """A protocol's trajectory.params rom_lower / rom_upper bound the supervisor's position
+    limit too (plus the robot's margin), in the node graph and in the in-process loop; the
+    protocol's supervisor section can still say otherwise."""
+    from rehab_bringup.inprocess import _build_monitor
+    from rehab_sim.core.robots import get_robot
+
+    src = yaml.safe_load((config_dir() / 'protocols' / 'elbow-follow.yaml').read_text())
+    src['trajectory'] = {'kind': 'sinusoid',
+                         'params': {'amplitude': [1.2], 'completion_time': 8.0,
+                                    'rom_lower': [0.0], 'rom_upper': [1.3]}}
+    path = tmp_path / 'elbow-follow.yaml'
+    path.write_text(yaml.safe_dump(src))
+    p = load_protocol(path, short=True)
+    params = node_parameters(trial_graph(p.trials[0], robot_config=p.robot))
+    sup = params['supervisor']
+    assert list(sup['rom_lower']) == [0.0] and list(sup['rom_upper']) == [1.3]
+    validate_node_params(p)
+    monitor = _build_monitor(sup, get_robot('elbow'))
+    limits = monitor.limits
+    assert monitor.robot_limits.upper.tolist() == pytest.approx(
+        [get_robot('elbow').upper[0] + p.robot.limits_margin])
+    assert limits.lower.tolist() == pytest.approx([0.0 - p.robot.limits_margin])
+    assert limits.upper.tolist() == pytest.approx([1.3 + p.robot.limits_margin])
+    src['supervisor'] = {'epsilon': 1.0, 'rom_upper': [1.5]}
+    path.write_text(yaml.safe_dump(src))
+    p = load_protocol(path, short=True)
+    sup = node_parameters(trial_graph(p.trials[0], robot_config=p.robot))['supervisor']
+    assert list(sup['rom_upper']) == [1.5]

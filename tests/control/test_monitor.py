@@ -21,7 +21,8 @@ NAMES = ('elbow',)
 # One joint: position -1..2 rad, 3 rad/s, 10 N*m (no margins, interaction 30 N*m).
 LIMITS = LimitSpec.from_robot(NAMES, [-1.0], [2.0], [3.0], [10.0], 0.0, 1.0, 1.0)
 CFG = SupervisorConfig(check_period=2.0, epsilon=math.radians(1.5), blend_time=0.5,
-                       min_assist_time=0.5, rest_velocity=0.05)
+                       min_assist_time=0.5, rest_velocity=0.05,
+                       degraded_timeout=0.02)
 STALE = 0.2
 INFO = SessionInfo('s1', 'test', 'p01', 3)
 
@@ -227,3 +228,147 @@ def test_status_bits_equal_the_message_constants() -> None:
 def test_stale_timeout_must_be_positive() -> None:
     with pytest.raises(ValueError, match='stale_timeout'):
         SessionMonitor(CFG, Mode.PASSIVE, LIMITS, 0.0)
+
+
+# -- escalation of a degraded driver (issue 15) --------------------------------------------
+
+WATCHDOG, REJECTED, MISS = 1, 8, 32
+
+
+@pytest.mark.parametrize('bits', [WATCHDOG, REJECTED, MISS, WATCHDOG | REJECTED])
+def test_a_run_of_degraded_states_escalates_to_estop_at_the_limit(bits: int) -> None:
+    """Each degraded state is a safe hold for a tick; a run of them longer than
+    degraded_timeout (here 20 ms) is a control loop that no longer works: ESTOP on the
+    state 20 ms into the run, not the one before."""
+    r = Run()
+    r.to_running()
+    for k in range(1, 21):                  # t = 1 .. 20 ms: the run spans 19 ms
+        r.tick(k * 0.001, status=bits)
+    assert r.m.sup.state is State.RUNNING
+    r.tick(0.021, status=bits)              # 20 ms
+    assert r.m.sup.state is State.ESTOP
+    reason = r.log[-1].reason
+    assert reason.startswith('driver degraded on every state for 0.020 s'), reason
+    assert 'degraded_timeout 0.02 s' in reason
+    if bits & WATCHDOG:
+        assert 'watchdog' in reason
+    if bits & REJECTED:
+        assert 'rejected command' in reason
+
+
+def test_a_healthy_state_restarts_the_run_and_idle_never_counts() -> None:
+    r = Run()
+    r.tick(0.0, status=WATCHDOG)            # IDLE: a driver with no controller yet
+    assert r.m.degraded_since is None
+    r.to_running()
+    t = 0.0
+    for _ in range(5):                      # 19 degraded, 1 healthy, five times: 95 of 100
+        for _ in range(19):
+            t += 0.001
+            r.tick(t, status=MISS)
+        t += 0.001
+        r.tick(t)
+    assert r.m.sup.state is State.RUNNING
+
+
+def test_degraded_timeout_zero_never_escalates_and_bad_values_are_refused() -> None:
+    cfg = SupervisorConfig(degraded_timeout=0.0)
+    log: list[Transition] = []
+    m = SessionMonitor(cfg, Mode.ACTIVE_ASSIST, LIMITS, STALE, True, log.append)
+    m.observe(sample(0.0), None, 0, np.zeros(1), 0.0)
+    m.tick(0.0)
+    m.tick(0.0)
+    assert m.start(INFO, 1, 0.0)[0]
+    for k in range(1, 2000):
+        m.observe(sample(k * 0.001, status=WATCHDOG), None, k, np.zeros(1), k * 0.001)
+    assert m.sup.state is State.RUNNING
+    for bad in (-1.0, float('nan')):
+        with pytest.raises(ValueError, match='degraded_timeout'):
+            SupervisorConfig(degraded_timeout=bad)
+
+
+# -- the patient's range of motion bounds the supervisor's position limit (issue 15) -------
+
+class _Robot:
+    joint_names = ('elbow',)
+    lower = (-1.0,)
+    upper = (2.0,)
+    velocity_limit = (3.0,)
+    effort_limit = (10.0,)
+
+
+def test_position_limit_is_the_patients_range_plus_the_margin() -> None:
+    cfg = SupervisorConfig(rom_lower=(0.0,), rom_upper=(1.2,))
+    lim, robot = LimitSpec.for_session(_Robot, cfg, 0.05, 1.0, 1.0)
+    assert lim.lower.tolist() == pytest.approx([-0.05])
+    assert lim.upper.tolist() == pytest.approx([1.25])
+    assert [*robot.lower, *robot.upper] == pytest.approx([-1.05, 2.05])
+    # Empty: the robot's range, as before.
+    lim, _ = LimitSpec.for_session(_Robot, SupervisorConfig(), 0.05, 1.0, 1.0)
+    assert lim.lower.tolist() == pytest.approx([-1.05])
+    assert lim.upper.tolist() == pytest.approx([2.05])
+    log: list[Transition] = []
+    patient, robot = LimitSpec.for_session(_Robot, cfg, 0.05, 1.0, 1.0)
+    m = SessionMonitor(CFG, Mode.ACTIVE_ASSIST, patient, STALE, True, log.append, robot)
+    m.observe(sample(0.0, q=0.5), None, 0, np.zeros(1), 0.0)
+    m.tick(0.0)
+    m.tick(0.0)
+    assert m.start(INFO, 1, 0.0)[0]
+    m.observe(sample(0.001, q=1.24), None, 1, np.zeros(1), 0.001)
+    assert m.sup.state is State.RUNNING      # inside the margin
+    m.observe(sample(0.002, q=1.26), None, 2, np.zeros(1), 0.002)
+    assert m.sup.state is State.ESTOP        # the person pushed past their range
+    assert 'limit violation' in log[-1].reason
+
+
+def test_a_patients_range_beyond_the_robots_is_refused_naming_the_joint() -> None:
+    from rehab_control.errors import TrajectoryError
+    with pytest.raises(TrajectoryError, match='elbow: range of motion'):
+        LimitSpec.for_session(_Robot, SupervisorConfig(rom_upper=(2.5,)), 0.05, 1.0, 1.0)
+
+
+def test_outside_a_session_the_robots_limits_hold_and_ready_waits_inside_the_range() -> None:
+    """Before a session the therapist positions the limb: resting past the patient's range
+    is no e-stop (only the robot's limits hold), but READY waits, naming the joint, and a
+    start is refused; the reset after an e-stop past the range is judged on the robot's."""
+    cfg = SupervisorConfig(rom_lower=(0.5,), rom_upper=(1.2,))
+    limits, robot = LimitSpec.for_session(_Robot, cfg, 0.05, 1.0, 1.0)
+    log: list[Transition] = []
+    m = SessionMonitor(CFG, Mode.ACTIVE_ASSIST, limits, STALE, True, log.append, robot)
+    m.observe(sample(0.0, q=0.0), None, 0, np.zeros(1), 0.0)
+    m.tick(0.0)
+    why = m.tick(0.0)
+    assert m.sup.state is State.INITIALIZING
+    assert why == ['robot outside its limits (elbow position 0 outside [0.45, 1.25])']
+    m.observe(sample(0.01, q=0.8), None, 10, np.zeros(1), 0.01)     # moved into the range
+    assert m.tick(0.01) is None and m.sup.state is State.READY
+    m.observe(sample(0.02, q=0.3), None, 20, np.zeros(1), 0.02)     # and out again
+    ok, why = m.start(INFO, 1, 0.02)
+    assert not ok and 'robot outside its limits (elbow position 0.3' in why
+    m.observe(sample(0.03, q=0.8), None, 30, np.zeros(1), 0.03)
+    assert m.start(INFO, 1, 0.03)[0]
+    m.observe(sample(0.04, q=1.3), None, 40, np.zeros(1), 0.04)     # pushed past the range
+    assert m.sup.state is State.ESTOP
+    m.observe(sample(0.05, q=1.3), None, 50, np.zeros(1), 0.05)     # at rest there
+    ok, why = m.reset(0.05)
+    assert ok, why
+
+
+def test_a_failed_recording_ends_the_session_and_blocks_the_next_start() -> None:
+    r = Run()
+    r.to_running()
+    r.m.recorder('/recorder', '')                                   # records fine
+    assert r.m.sup.state is State.RUNNING
+    r.m.recorder('/recorder', 'bag_0.mcap: disk full (ENOSPC); recording stopped')
+    assert r.m.sup.state is State.ESTOP
+    assert r.log[-1].reason == ('recording failed (/recorder): bag_0.mcap: disk full '
+                                '(ENOSPC); recording stopped')
+    r.tick(0.1)
+    assert r.m.reset(0.1)[0]
+    r.tick(0.2)
+    r.m.tick(0.2)
+    assert r.m.tick(0.2) == ['recording failed (/recorder): bag_0.mcap: disk full (ENOSPC); '
+                             'recording stopped']
+    assert r.m.sup.state is State.INITIALIZING
+    r.m.recorder('/recorder', '')                                   # a new recorder is fine
+    assert r.m.tick(0.2) is None and r.m.sup.state is State.READY

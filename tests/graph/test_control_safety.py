@@ -109,6 +109,9 @@ def running_graph(graph: Graph, ros: RosClient, sim_params: dict[str, Any] | Non
 
     The supervisor's staleness bound is raised to 0.5 s so that a loaded CI machine does
     not e-stop on a slow tick; a dead node is still caught by the 200 ms liveliness lease.
+    Its escalation of a degraded driver is raised from 0.25 s to 5 s: in real time this
+    graph of separate processes runs with every command refused for over 1 s at a time on
+    the 2-core machine (issue 13), which would e-stop before the fault each test injects.
     In lock-step the supervisor and the controller run on the sim's /clock.
     """
     sim_time = {'use_sim_time': True} if mode == 'lockstep' else {}
@@ -119,7 +122,7 @@ def running_graph(graph: Graph, ros: RosClient, sim_params: dict[str, Any] | Non
             'initial_position': [0.0], **(sim_params or {})}),
         'supervisor': graph.start('supervisor_node', name='supervisor',
                                   params={'robot': 'elbow', 'stale_timeout': 0.5,
-                                          **sim_time}),
+                                          'degraded_timeout': 5.0, **sim_time}),
         'trajectory': graph.start('trajectory_node', name='trajectory',
                                   params={'robot': 'elbow', 'kind': 'hold'}),
         'controller': graph.start('controller_node', name='controller',

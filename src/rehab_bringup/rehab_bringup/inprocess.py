@@ -134,13 +134,12 @@ def _build_monitor(params: Mapping[str, Any], spec: Any) -> Any:
     cfg = build_config(SupervisorConfig, {k: v for k, v in params.items() if k in fields})
     plain = _plain('supervisor', params)
     inter = [float(v) for v in plain['interaction_limit']]
-    limits = LimitSpec.from_robot(
-        spec.joint_names, spec.lower, spec.upper, spec.velocity_limit, spec.effort_limit,
-        float(plain['position_margin']), float(plain['velocity_factor']),
+    limits, robot_limits = LimitSpec.for_session(
+        spec, cfg, float(plain['position_margin']), float(plain['velocity_factor']),
         float(plain['effort_factor']), None if all(v == 0.0 for v in inter) else inter)
     return SessionMonitor(cfg, Mode(int(params.get('mode', 1))), limits,
                           float(plain['lockstep_stale_timeout']),
-                          bool(plain['require_controller']))
+                          bool(plain['require_controller']), robot_limits=robot_limits)
 
 
 def _build_analyzer(params: Mapping[str, Any]) -> Any:

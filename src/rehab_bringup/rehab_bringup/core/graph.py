@@ -212,6 +212,11 @@ def trial_graph(trial: TrialPlan, *, lockstep: bool = True, bag_dir: str = '',
         sup['lockstep_stale_timeout'] = 2.5 * LOCKSTEP_WAIT
     if robot_config is not None:
         sup['position_margin'] = float(robot_config.limits_margin)
+    for key in ('rom_lower', 'rom_upper'):
+        # The patient's range bounds the exercise (trajectory) and the supervisor's position
+        # limit alike, unless the protocol's supervisor section says otherwise.
+        if key in (cfg['trajectory'].get('params') or {}):
+            flatten_params(key, cfg['trajectory']['params'][key], sup)
     flatten_params('', cfg.get('supervisor') or {}, sup)
     met: dict[str, Any] = {**base, 'robot': robot}
     flatten_params('', cfg.get('metrics') or {}, met)

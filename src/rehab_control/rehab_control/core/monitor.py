@@ -5,11 +5,16 @@ the supervisor node used to do in its callbacks:
 
 * per robot state (:meth:`SessionMonitor.state`): the driver's fault and e-stop bits (an
   e-stop echo right after our own reset is ignored for one staleness bound), the joint
-  position / velocity / effort limits and the interaction limit -> ESTOP (fault -> FAULT);
+  position / velocity / effort limits (positions: the patient's range of motion, widened
+  by the margin) and the interaction limit -> ESTOP (fault -> FAULT); a run of states of a
+  session, longer than ``degraded_timeout``, each with the driver's watchdog,
+  rejected-command or lock-step-miss bit -> ESTOP (escalation);
 * per matched state and target (:meth:`SessionMonitor.check`): the seed's deviation logic
   and the end of the exercise (an inactive target at progress 1 after an active one ->
   DONE);
 * per command (:meth:`SessionMonitor.command`): shape, NaN and the effort limits;
+* per recorder status (:meth:`SessionMonitor.recorder`): a write error (a full disk) ends
+  a session with ESTOP and blocks READY;
 * per wall tick (:meth:`SessionMonitor.tick`): staleness of the data during a session and
   the automatic IDLE -> INITIALIZING -> READY transitions;
 * the start and reset rules of the ``start_session`` and ``reset`` services.
@@ -46,7 +51,8 @@ from rehab_control.core.supervisor import (
 )
 from rehab_sim.core.pseudonym import PseudonymError, check_pseudonym
 
-__all__ = ['ACTIVE', 'SAFE', 'STATUS_ESTOP', 'STATUS_FAULT', 'SessionInfo', 'SessionMonitor']
+__all__ = ['ACTIVE', 'DEGRADED', 'SAFE', 'STATUS_ESTOP', 'STATUS_FAULT', 'SessionInfo',
+           'SessionMonitor']
 
 #: States in which torque is off or held safe.
 SAFE = (State.ESTOP, State.FAULT)
@@ -56,9 +62,16 @@ ACTIVE = (State.RUNNING, State.ASSISTING, State.PAUSED)
 #: releases its own latch on our ``driver/reset`` request, one service round trip later.
 DRIVER_RELEASE_S = 1.0
 
-#: Driver status bits (rehab_interfaces/RobotState.STATUS_ESTOP, STATUS_FAULT).
+#: Driver status bits (rehab_interfaces/RobotState.STATUS_*).
+STATUS_WATCHDOG = 1
 STATUS_ESTOP = 4
+STATUS_REJECTED_COMMAND = 8
 STATUS_FAULT = 16
+STATUS_LOCKSTEP_MISS = 32
+#: Bits of a driver that is degraded but has not stopped on its own: no fresh command (its
+#: watchdog stop), the last command refused, or (lock-step) the answer missed its tick.
+DEGRADED = {STATUS_WATCHDOG: 'watchdog', STATUS_REJECTED_COMMAND: 'rejected command',
+            STATUS_LOCKSTEP_MISS: 'lock-step miss'}
 
 
 @dataclass(frozen=True)
@@ -76,16 +89,23 @@ class SessionMonitor:
 
     ``stale_timeout`` (s of ``now``) bounds the age of robot_state and effort_command during
     a session and for READY; ``require_controller``: READY needs commands flowing.
+
+    ``limits`` are the patient's (their range of motion): they hold during a session and
+    READY waits for the limb to be inside them; ``robot_limits`` (default: the same) are the
+    machine's, which hold at any time and bound the reset, so a limb that came to rest past
+    the patient's range after an e-stop can be reset and moved back before the next start.
     """
 
     def __init__(self, config: SupervisorConfig, mode: Mode, limits: LimitSpec,
                  stale_timeout: float, require_controller: bool = True,
-                 on_transition: Callable[[Transition], None] | None = None) -> None:
+                 on_transition: Callable[[Transition], None] | None = None,
+                 robot_limits: LimitSpec | None = None) -> None:
         if not stale_timeout > 0.0:
             raise ValueError(f'stale_timeout must be > 0 s, got {stale_timeout}')
         self.config = config
         self.sup = Supervisor(config, mode)
         self.limits = limits
+        self.robot_limits = limits if robot_limits is None else robot_limits
         self.stale_timeout = float(stale_timeout)
         self.require_controller = bool(require_controller)
         self.on_transition = on_transition
@@ -100,6 +120,12 @@ class SessionMonitor:
         # until this time (``now``), DRIVER_RELEASE_S or one staleness bound after the
         # reset; a driver still e-stopped after it latches again. READY waits for it.
         self.echo_until: float | None = None
+        # Escalation: robot time at which the current run of DEGRADED states of a session
+        # began (None: the last state was healthy), and the bits seen in the run.
+        self.degraded_since: float | None = None
+        self.degraded_bits = 0
+        # recorder name -> the write error it reports (a full disk, a failed write).
+        self.recorder_errors: dict[str, str] = {}
 
     # -- helpers --------------------------------------------------------------------------
 
@@ -139,11 +165,33 @@ class SessionMonitor:
             if self.echo_until is None or now >= self.echo_until:
                 self.echo_until = None
                 self.estop('driver reports STATUS_ESTOP')
-        problems = check_limits(self.limits, sample.position, sample.velocity, sample.effort)
-        problems += check_interaction(self.limits, sample.interaction)
+        limits = self.limits if self.sup.state in ACTIVE else self.robot_limits
+        problems = check_limits(limits, sample.position, sample.velocity, sample.effort)
+        problems += check_interaction(limits, sample.interaction)
         if problems:
             self.estop('limit violation: ' + '; '.join(problems))
+        self._escalate(sample)
         return True
+
+    def _escalate(self, sample: RobotSample) -> None:
+        """A driver degraded on every state of a session for longer than
+        ``degraded_timeout`` of robot time (its watchdog stop, a refused command, a missed
+        lock-step answer) -> ESTOP: each alone is a safe hold for a tick, but a run of them
+        is a control loop that no longer works, whether or not commands still arrive."""
+        bits = sample.status & sum(DEGRADED)
+        if self.sup.state not in ACTIVE or not bits:
+            self.degraded_since = None
+            self.degraded_bits = 0
+            return
+        if self.degraded_since is None:
+            self.degraded_since = sample.t
+        self.degraded_bits |= bits
+        limit = float(self.config.degraded_timeout)
+        run = sample.t - self.degraded_since
+        if limit > 0.0 and run >= limit:
+            what = ', '.join(name for bit, name in DEGRADED.items() if self.degraded_bits & bit)
+            self.estop(f'driver degraded on every state for {run:.3f} s ({what}; '
+                       f'degraded_timeout {limit:g} s)')
 
     def check(self, sample: RobotSample, target: TargetSample) -> None:
         """Deviation logic and the end of the exercise, on a matched state and target."""
@@ -184,6 +232,19 @@ class SessionMonitor:
             self.check(sample, target)
         self.command(tick, effort, now)
 
+    def recorder(self, name: str, error: str) -> None:
+        """The recorder ``name`` reports ``error`` ('' = it records fine, which clears it).
+
+        During a session a failed recording (a full disk, a write error) latches ESTOP: the
+        session ends with the recorder's reason while what was written stays readable; READY
+        and a start wait while any recorder reports an error."""
+        if not error:
+            self.recorder_errors.pop(name, None)
+            return
+        self.recorder_errors[name] = error
+        if self.sup.state in ACTIVE:
+            self.estop(f'recording failed ({name}): {error}')
+
     def controller_fault(self, reason: str) -> None:
         """The controller reports a fault (zero effort): latch ESTOP."""
         self.estop(f'controller fault: {reason}')
@@ -197,6 +258,8 @@ class SessionMonitor:
         that a start would be accepted now."""
         if link_problem:
             return link_problem
+        for name, error in self.recorder_errors.items():
+            return f'recording failed ({name}): {error}'
         if not self.fresh(now):
             return 'no fresh robot_state'
         if self.last_state is not None and self.last_state.status & STATUS_ESTOP:
@@ -221,14 +284,22 @@ class SessionMonitor:
             return None
         last = self.last_state
         rest = robot_at_rest(last.velocity, self.config.rest_velocity)
-        safe = not check_limits(self.limits, last.position, last.velocity)
+        outside = self.outside()
         control = self.control_problem(now, link_problem)
-        if rest and safe and not control:
+        if rest and not outside and not control:
             self.event(Event.INITIALIZED, 'robot at rest within its limits, controller up')
             return None
         return [w for w in (
             '' if rest else f'robot moving (|v| > {self.config.rest_velocity:g} rad/s)',
-            '' if safe else 'robot outside its limits', control) if w]
+            outside, control) if w]
+
+    def outside(self) -> str:
+        """Why the newest state is outside the session's (the patient's) limits; ''."""
+        last = self.last_state
+        if last is None:
+            return ''
+        problems = check_limits(self.limits, last.position, last.velocity)
+        return 'robot outside its limits (' + '; '.join(problems) + ')' if problems else ''
 
     # -- requests -------------------------------------------------------------------------
 
@@ -246,7 +317,7 @@ class SessionMonitor:
                 check_pseudonym(info.subject_id)
         except PseudonymError as exc:
             return False, f'start refused: {exc}'
-        why = self.control_problem(now, link_problem)
+        why = self.control_problem(now, link_problem) or self.outside()
         if self.sup.state is State.READY:
             if why:
                 return False, f'start refused: {why}'
@@ -267,7 +338,7 @@ class SessionMonitor:
             if not self.fresh(now) or link_problem:
                 return False, 'reset refused: no fresh robot_state'
             if last is not None:
-                problems = check_limits(self.limits, last.position, last.velocity)
+                problems = check_limits(self.robot_limits, last.position, last.velocity)
                 if problems:
                     return False, 'reset refused: ' + '; '.join(problems)
         speed = float(np.max(np.abs(last.velocity))) if last is not None else float('inf')

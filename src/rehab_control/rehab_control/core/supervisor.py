@@ -28,9 +28,12 @@ import enum
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+from rehab_control.core.patient_limits import PatientLimits
 
 FloatArray = NDArray[np.float64]
 
@@ -157,9 +160,27 @@ class SupervisorConfig:
     rest_velocity: float = field(default=0.05, metadata={
         'description': 'max |joint velocity| counted as at rest (reset, ready)',
         'unit': 'rad/s | m/s', 'range': (1e-6, 10.0)})
+    rom_lower: tuple[float, ...] = field(default=(), metadata={
+        'description': "patient's range of motion, lower end per joint (the session's "
+                       "trajectory.params rom_lower by default); empty = the robot's joint "
+                       'limit. The position limit is this minus position_margin',
+        'unit': 'rad | m'})
+    rom_upper: tuple[float, ...] = field(default=(), metadata={
+        'description': "patient's range of motion, upper end per joint; empty = the robot's "
+                       'joint limit. The position limit is this plus position_margin',
+        'unit': 'rad | m'})
+    degraded_timeout: float = field(default=0.25, metadata={
+        'description': 'longest run of robot time in a session during which every state '
+                       "reports the driver's watchdog, a rejected command or a lock-step "
+                       'miss before the e-stop (0 = never). Each such state is already a '
+                       'holding stop, not a missed torque as in Franka FCI (which stops after '
+                       '20 missed 1 ms packets); a run this long is a control loop that has '
+                       'failed while commands may still arrive',
+        'unit': 's', 'range': (0.0, 600.0)})
 
     def __post_init__(self) -> None:
-        for f in ('check_period', 'epsilon', 'blend_time', 'min_assist_time', 'rest_velocity'):
+        for f in ('check_period', 'epsilon', 'blend_time', 'min_assist_time', 'rest_velocity',
+                  'degraded_timeout'):
             v = getattr(self, f)
             if not math.isfinite(v) or v < 0.0:
                 raise ValueError(f'SupervisorConfig.{f} must be finite and >= 0, got {v}')
@@ -406,6 +427,26 @@ class LimitSpec:
             interaction=inter,
             names=tuple(names),
         )
+
+    @classmethod
+    def for_session(cls, spec: Any, cfg: SupervisorConfig, position_margin: float,
+                    velocity_factor: float, effort_factor: float,
+                    interaction_limit: Sequence[float] | None = None
+                    ) -> tuple[LimitSpec, LimitSpec]:
+        """The supervisor's limits on robot ``spec`` for a session of ``cfg``: (the
+        patient's, the robot's). Positions: the patient's range of motion (``cfg.rom_lower``
+        / ``rom_upper``; empty = the robot's range), resp. the robot's joint range, each
+        widened by ``position_margin``; velocity, effort and interaction limits alike.
+
+        Raises TrajectoryError naming the joint when the range reaches beyond the robot's."""
+        rom = PatientLimits.build(spec.joint_names, spec.lower, spec.upper,
+                                  spec.velocity_limit, cfg.rom_lower, cfg.rom_upper)
+        def limits(lower: Sequence[float], upper: Sequence[float]) -> LimitSpec:
+            return cls.from_robot(spec.joint_names, lower, upper, spec.velocity_limit,
+                                  spec.effort_limit, position_margin, velocity_factor,
+                                  effort_factor, interaction_limit)
+        return (limits(rom.lower.tolist(), rom.upper.tolist()),
+                limits(list(spec.lower), list(spec.upper)))
 
 
 def check_finite(**arrays: Sequence[float] | FloatArray) -> list[str]:

@@ -51,6 +51,7 @@ from rehab_control.core.supervisor import (
     SupervisorConfig,
     Transition,
 )
+from rehab_control.errors import TrajectoryError
 from rehab_control.nodes.common import declare_value, load_robot, steady_clock
 from rehab_interfaces.msg import ControllerStatus, EffortCommand, RobotState, SessionState, Target
 from rehab_interfaces.srv import SetMode, StartSession
@@ -74,7 +75,7 @@ class SupervisorNode(Node):
         self.lockstep = bool(self.get_parameter('use_sim_time').value)
         timeout = self.lockstep_stale_timeout if self.lockstep else self.stale_timeout
         self.monitor = SessionMonitor(self.cfg, mode, self.limits, timeout,
-                                      self.require_controller, self._log)
+                                      self.require_controller, self._log, self.robot_limits)
         self.sup = self.monitor.sup
         self.watchdog = self.monitor.watchdog
         self.states: OrderedDict[tuple[int, int], convert.RobotSample] = OrderedDict()
@@ -111,6 +112,10 @@ class SupervisorNode(Node):
             self.create_subscription(Target, contract.TARGET, self._on_target, qos)
             self.create_subscription(ControllerStatus, contract.CONTROLLER_STATUS,
                                      self._on_status, contract.status_qos())
+        # The recorder's status (a full disk ends the session), over DDS even in the station
+        # process: the recorder is always a process of its own.
+        self.create_subscription(DiagnosticArray, contract.DIAGNOSTICS, self._on_diagnostics,
+                                 contract.status_qos())
         for name, cb in (('estop', self._srv_estop), ('reset', self._srv_reset),
                          ('stop_session', self._srv_stop), ('pause', self._srv_pause),
                          ('resume', self._srv_resume)):
@@ -167,9 +172,11 @@ class SupervisorNode(Node):
             inter if len(inter) in (1, n) else None)
         if inter_limit is None and not all(v == 0.0 for v in inter):
             raise StartupError(f'interaction_limit: expected 1 or {n} values, got {len(inter)}')
-        self.limits = LimitSpec.from_robot(
-            self.spec.joint_names, self.spec.lower, self.spec.upper, self.spec.velocity_limit,
-            self.spec.effort_limit, pos_margin, vel_factor, eff_factor, inter_limit)
+        try:
+            self.limits, self.robot_limits = LimitSpec.for_session(
+                self.spec, self.cfg, pos_margin, vel_factor, eff_factor, inter_limit)
+        except TrajectoryError as exc:
+            raise StartupError(f'patient range of motion: {exc}') from exc
         return mode_enum
 
     # -- helpers --------------------------------------------------------------------------
@@ -328,6 +335,18 @@ class SupervisorNode(Node):
         self._data_asserts_liveliness('effort_command')
         self.monitor.command(int(msg.tick), np.asarray(msg.effort, dtype=float),
                              time.monotonic())
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        """The recorders of this namespace (status ``<ns>/<name>: recorder``): an ERROR is
+        a failed recording, anything else clears it."""
+        ns = self.get_namespace().rstrip('/') + '/'
+        for status in msg.status:
+            source, _, role = status.name.rpartition(': ')
+            if role != 'recorder' or not source.startswith(ns) or '/' in source[len(ns):]:
+                continue     # another station's recorder, or not a recorder
+            error = ((status.message or 'error') if status.level == DiagnosticStatus.ERROR
+                     else '')
+            self.monitor.recorder(source, error)
 
     def _on_status(self, msg: ControllerStatus) -> None:
         if msg.fault:

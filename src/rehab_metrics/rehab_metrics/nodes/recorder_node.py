@@ -237,13 +237,20 @@ class RecorderNode(Node):
                 # Little-endian CDR: the header stamp (int32 sec, uint32 nanosec) comes first.
                 sec, nsec = struct.unpack_from('<iI', data, 4)
                 self._progress.processed(sec * 1_000_000_000 + nsec)
-            if writer.error is not None and not self._error_reported:
-                self._error_reported = True
-                self.get_logger().error(writer.error)
+            self._check_error(writer)
+
+    def _check_error(self, writer: BagWriter) -> None:
+        """A write error (a full disk): logged and published at once, so the supervisor
+        ends the session (rehab_control.core.monitor SessionMonitor.recorder)."""
+        if writer.error is not None and not self._error_reported:
+            self._error_reported = True
+            self.get_logger().error(writer.error)
+            self._publish_status()
 
     def _tick(self) -> None:
         if self.writer is not None:
             self.writer.tick(time.time_ns())
+            self._check_error(self.writer)
 
     # -- status and services ---------------------------------------------------------------
 
