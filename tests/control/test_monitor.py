@@ -372,3 +372,22 @@ def test_a_failed_recording_ends_the_session_and_blocks_the_next_start() -> None
     assert r.m.sup.state is State.INITIALIZING
     r.m.recorder('/recorder', '')                                   # a new recorder is fine
     assert r.m.tick(0.2) is None and r.m.sup.state is State.READY
+
+
+def test_a_trajectory_that_goes_quiet_in_a_session_is_stale_data() -> None:
+    """The target stream is watched once a target has come: a dead trajectory node would
+    leave the controller holding its last target with no end and no deviation check."""
+    r = Run()
+    r.to_running()
+    r.m.command(1, np.zeros(1), 0.1)
+    r.m.state(sample(0.1), 0.1)
+    r.m.tick(0.1)
+    assert r.m.sup.state is State.RUNNING          # no target ever: not watched
+    r.tick(0.2, tq=0.0)                            # the trajectory's first target
+    r.tick(0.35)                                   # states and commands go on, no target
+    r.m.tick(0.35)
+    assert r.m.sup.state is State.RUNNING          # 0.15 s < 0.2 s
+    r.tick(0.45)
+    r.m.tick(0.45)
+    assert r.m.sup.state is State.ESTOP
+    assert r.log[-1].reason == 'stale data: target stale for 0.250 s (> 0.200 s)'

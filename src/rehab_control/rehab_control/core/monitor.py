@@ -15,8 +15,9 @@ the supervisor node used to do in its callbacks:
 * per command (:meth:`SessionMonitor.command`): shape, NaN and the effort limits;
 * per recorder status (:meth:`SessionMonitor.recorder`): a write error (a full disk) ends
   a session with ESTOP and blocks READY;
-* per wall tick (:meth:`SessionMonitor.tick`): staleness of the data during a session and
-  the automatic IDLE -> INITIALIZING -> READY transitions;
+* per wall tick (:meth:`SessionMonitor.tick`): staleness of the data during a session
+  (robot_state, effort_command and, once a trajectory has sent one, target) and the
+  automatic IDLE -> INITIALIZING -> READY transitions;
 * the start and reset rules of the ``start_session`` and ``reset`` services.
 
 Time comes in as arguments: session logic runs on the robot time of the newest state, the
@@ -109,8 +110,12 @@ class SessionMonitor:
         self.stale_timeout = float(stale_timeout)
         self.require_controller = bool(require_controller)
         self.on_transition = on_transition
+        # target: armed by the first target (a graph with no trajectory node never arms it);
+        # a trajectory that dies in a session leaves the controller holding its last
+        # target with no exercise, no end and no deviation check: stale -> ESTOP.
         self.watchdog = Watchdog({'robot_state': stale_timeout,
-                                  'effort_command': stale_timeout})
+                                  'effort_command': stale_timeout,
+                                  'target': stale_timeout})
         self.session = SessionInfo()
         self.last_state: RobotSample | None = None
         self.seen_active_target = False
@@ -193,6 +198,10 @@ class SessionMonitor:
             self.estop(f'driver degraded on every state for {run:.3f} s ({what}; '
                        f'degraded_timeout {limit:g} s)')
 
+    def target(self, now: float) -> None:
+        """A target arrived (from the trajectory, at ``now``): feeds its staleness bound."""
+        self.watchdog.feed('target', now)
+
     def check(self, sample: RobotSample, target: TargetSample) -> None:
         """Deviation logic and the end of the exercise, on a matched state and target."""
         s = self.sup
@@ -228,6 +237,8 @@ class SessionMonitor:
     def observe(self, sample: RobotSample, target: TargetSample | None, tick: int,
                 effort: np.ndarray, now: float) -> None:
         """One tick's state, its target and the command answering it."""
+        if target is not None:
+            self.target(now)
         if self.state(sample, now) and target is not None:
             self.check(sample, target)
         self.command(tick, effort, now)

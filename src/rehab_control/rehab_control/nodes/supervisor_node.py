@@ -324,6 +324,7 @@ class SupervisorNode(Node):
             self.monitor.rejected += 1
             self.get_logger().warning(f'target rejected: {exc}', throttle_duration_sec=1.0)
             return
+        self.monitor.target(time.monotonic())
         self.targets[ts.key] = ts
         while len(self.targets) > 4096:
             self.targets.popitem(last=False)
