@@ -64,7 +64,8 @@ def test_run_time_changes_validated_old_value_kept(graph: Graph, ros: RosClient)
     assert get_array(ros, 'gains.kp') == [6.0]
     frozen = set_params(ros, Parameter(name='robot', value=ParameterValue(
         type=ParameterType.PARAMETER_STRING, string_value='finger')))
-    assert not frozen[0].successful and 'cannot change while running' in frozen[0].reason
+    assert not frozen[0].successful
+    assert frozen[0].reason == 'Trying to set a read-only parameter: robot.'
     modes = set_params(ros, double_array('modes.pd_kp', [-1.0]))
     assert not modes[0].successful
 
@@ -113,3 +114,29 @@ def test_gains_stay_near_their_session_start_values_while_a_session_runs(
     enter(SessionState.STATE_IDLE)   # between sessions any valid value again
     assert set_params(ros, double_array('gains.feedback_gain', [300.0]))[0].successful
     assert get_array(ros, 'gains.feedback_gain') == [300.0]
+
+
+@pytest.mark.parametrize(('executable', 'name', 'param', 'value'), [
+    ('supervisor_node', 'supervisor', 'epsilon', 0.5),
+    ('supervisor_node', 'supervisor', 'position_margin', 0.5),
+    ('trajectory_node', 'trajectory', 'completion_time', 3.0),
+    ('sim_node', 'sim', 'watchdog_timeout', 5.0),
+    ('controller_node', 'controller', 'target_timeout', 5.0),
+])
+def test_parameters_read_at_start_are_refused_at_run_time(
+        graph: Graph, ros: RosClient, executable: str, name: str, param: str,
+        value: float) -> None:
+    """A parameter a node reads only at start is read-only: a run-time change is refused
+    with its name (it used to be accepted and never applied), the old value kept."""
+    graph.start(executable, name=name, params={'robot': 'elbow'})
+    before = ros.call(GetParameters, f'/{name}/get_parameters',
+                      GetParameters.Request(names=[param]),
+                      resend_every=timeouts.SERVICE_RESEND).values[0].double_value
+    res = ros.call(SetParameters, f'/{name}/set_parameters',
+                   SetParameters.Request(parameters=[double(param, value)]),
+                   resend_every=timeouts.SERVICE_RESEND).results[0]
+    assert not res.successful and 'read-only' in res.reason and param in res.reason, res.reason
+    after = ros.call(GetParameters, f'/{name}/get_parameters',
+                     GetParameters.Request(names=[param]),
+                     resend_every=timeouts.SERVICE_RESEND).values[0].double_value
+    assert after == before != value

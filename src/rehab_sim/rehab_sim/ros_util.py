@@ -143,17 +143,21 @@ def build_config(cls: type[C], values: Mapping[str, Any]) -> C:
 
 
 def declare_config(node: Node, cls: type[C], prefix: str = '',
-                   defaults: Mapping[str, Any] | None = None) -> C:
+                   defaults: Mapping[str, Any] | None = None, live: bool = False) -> C:
     """Declare every field of ``cls`` as ``<prefix><field>`` and build the config.
 
     ``defaults`` override the dataclass defaults (e.g. per-robot values) but not values the
     user passed with ``--ros-args -p``. Raises :class:`StartupError` on an invalid value.
+
+    ``live``: the node applies run-time changes (a :class:`LiveConfig`); otherwise every
+    field is declared read-only, so ``ros2 param set`` is refused with the parameter's name
+    instead of being accepted and never applied (issue 15).
     """
     types = _field_types(cls)
     values: dict[str, Any] = {}
     for f in dataclasses.fields(cls):  # type: ignore[arg-type]
         default = (defaults or {}).get(f.name, _default(f))
-        descriptor = ParameterDescriptor(description=_describe(f))
+        descriptor = ParameterDescriptor(description=_describe(f), read_only=not live)
         rng = f.metadata.get('range')
         tp = types[f.name]
         if rng is not None and not all(math.isfinite(float(b)) for b in rng):

@@ -31,12 +31,14 @@ def steady_clock() -> Clock:
 
 
 def declare_value(node: Node, name: str, default: Any, description: str) -> Any:
-    """Declare one plain parameter and return its value (StartupError on a bad override)."""
+    """Declare one plain parameter, read-only at run time (read once at start: a later
+    ``ros2 param set`` is refused, not silently ignored), and return its value
+    (StartupError on a bad override)."""
     from rcl_interfaces.msg import ParameterDescriptor
 
     try:
         return node.declare_parameter(
-            name, default, ParameterDescriptor(description=description)).value
+            name, default, ParameterDescriptor(description=description, read_only=True)).value
     except Exception as exc:  # rclpy raises several types for invalid overrides
         raise StartupError(f'parameter {name!r}: {exc}') from exc
 

@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -99,13 +98,13 @@ class ControllerNode(Node):
         defaults: dict[str, Any] = {}
         if 'effort_limit' in fields:
             defaults['effort_limit'] = tuple(float(v) for v in self.limit)
-        config = declare_config(self, self.cls.config_type, 'gains.', defaults)
+        config = declare_config(self, self.cls.config_type, 'gains.', defaults, live=True)
         try:
             self._check_gains(config)
             self.controller: Controller[Any] = self.cls(config, self.n)
         except (ConfigError, ValueError) as exc:
             raise StartupError(f'{name}: invalid configuration: {exc}') from exc
-        mode_config = declare_config(self, ModeConfig, 'modes.')
+        mode_config = declare_config(self, ModeConfig, 'modes.', live=True)
         prismatic = [j.kind == 'prismatic' for j in self.spec.joints]
         try:
             self.policy = ModePolicy(mode_config, self.limit.tolist(), prismatic)
@@ -122,7 +121,6 @@ class ControllerNode(Node):
         self._session_modes: Any = None
         self.gains = LiveConfig(self, self.cls.config_type, config, self._apply_gains, 'gains.')
         self.modes = LiveConfig(self, ModeConfig, mode_config, self._apply_modes, 'modes.')
-        self.add_on_set_parameters_callback(self._refuse_frozen)
         self._load_state()
 
         self.rejected = 0
@@ -200,13 +198,6 @@ class ControllerNode(Node):
         if self._session_modes is not None:
             check_session_change(self._session_modes, config, 'modes.')
         self.policy.configure(config, self._prismatic)
-
-    def _refuse_frozen(self, params: list[Any]) -> SetParametersResult:
-        for p in params:
-            if p.name in ('robot', 'controller', 'state_file'):
-                return SetParametersResult(successful=False,
-                                           reason=f'{p.name} cannot change while running')
-        return SetParametersResult(successful=True)
 
     # -- adaptation state file ------------------------------------------------------------
 

@@ -23,6 +23,7 @@ import struct
 from collections.abc import Callable
 from typing import Any
 
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -73,7 +74,8 @@ class MetricsNode(Node):
             judge = declare_config(self, JudgeConfig, prefix='note_')
         except MetricInputError as exc:
             raise StartupError(f'{self.get_name()}: invalid configuration: {exc}') from exc
-        period = float(self.declare_parameter('period', 1.0).value)
+        period = float(self.declare_parameter('period', 1.0, ParameterDescriptor(
+            description='summary period, s (read once at start)', read_only=True)).value)
         if not period > 0.0:
             raise StartupError(f'period must be > 0 s, got {period}')
         self.analyzer = SessionAnalyzer(config, judge)
