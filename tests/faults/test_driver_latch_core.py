@@ -71,7 +71,7 @@ def test_a_lost_supervisor_latches_and_disarms_and_its_successor_cannot_release(
     latch = DriverLatch()
     assert latch.supervisor_lost() == ''       # never seen one: nothing to lose
     assert not latch.latched
-    latch.on_supervisor(False, 0.0, REST)      # RUNNING
+    latch.on_supervisor(False, 0.0, REST, in_session=True)      # RUNNING
     assert 'supervisor lost' in latch.supervisor_lost()
     assert latch.latched
     # the restarted supervisor publishes IDLE, then READY: still latched
@@ -105,3 +105,19 @@ def test_a_new_trip_while_armed_disarms() -> None:
 def test_bad_configuration_is_refused(rest: float, window: float) -> None:
     with pytest.raises(ValueError, match='must be > 0'):
         DriverLatch(rest_speed=rest, arm_window=window)
+
+
+def test_a_supervisor_lost_outside_a_session_does_not_latch() -> None:
+    """No exercise runs: a supervisor starved past its lease while the station starts up
+    must not leave a driver that only a reset at rest can release. One lost in ESTOP or in
+    a session does latch (the test above)."""
+    latch = DriverLatch()
+    latch.on_supervisor(False, 0.0, REST)      # IDLE, INITIALIZING or READY
+    assert latch.supervisor_lost() == '' and not latch.latched
+    latch.on_supervisor(False, 1.0, REST, in_session=True)
+    latch.on_supervisor(False, 2.0, REST)      # the session ended (DONE)
+    assert latch.supervisor_lost() == '' and not latch.latched
+    latch.on_supervisor(True, 3.0, REST)       # ESTOP: latched, and stays so when lost
+    assert latch.latched
+    latch.supervisor_lost()
+    assert latch.latched and latch.reason == 'supervisor e-stop'

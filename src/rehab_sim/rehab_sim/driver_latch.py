@@ -35,6 +35,8 @@ from rehab_sim import contract
 from rehab_sim.core.driver_rules import DriverLatch
 
 _SAFE_STATES = (SessionState.STATE_ESTOP, SessionState.STATE_FAULT)
+_SESSION_STATES = (SessionState.STATE_RUNNING, SessionState.STATE_ASSISTING,
+                   SessionState.STATE_PAUSED)
 
 
 class LatchShell:
@@ -114,7 +116,7 @@ class LatchShell:
     def on_supervisor(self, msg: SessionState) -> None:
         with self._lock:
             what = self.core.on_supervisor(msg.state in _SAFE_STATES, time.monotonic(),
-                                           self._velocity())
+                                           self._velocity(), msg.state in _SESSION_STATES)
             self._changed(what)
 
     def on_liveliness(self, info: Any) -> None:

@@ -425,16 +425,21 @@ class StopHold:
 class DriverLatch:
     """The driver's e-stop latch: who may set it, and the only way to clear it.
 
-    Set (:meth:`trip`) by a supervisor state ESTOP / FAULT, by the loss of a supervisor that
-    had been seen (its liveliness lease expired: the process died or hangs in DDS), and by
-    the driver's own e-stop (a service or a hardware button topic). Cleared only by
-    :meth:`request_reset` with the limb at rest (every joint slower than ``rest_speed``);
-    when the supervisor still reports a safe state at that moment (its reset and its new
-    state travel on different DDS entities and may arrive in either order) the reset is
-    armed for ``arm_window`` s and the latch clears when the supervisor's next state that
-    is not ESTOP / FAULT arrives within that window, the limb still at rest. A supervisor
-    that merely publishes IDLE or READY (a restarted one) never clears it, and the loss of
-    the supervisor disarms a pending reset.
+    Set (:meth:`trip`) by a supervisor state ESTOP / FAULT, by the loss of a supervisor whose
+    last state was a session under way (RUNNING, ASSISTING, PAUSED) or a safe state (its
+    liveliness lease expired: the process died or hangs in DDS), and by the driver's own
+    e-stop (a service or a hardware button topic). A supervisor lost before or after a
+    session (IDLE, INITIALIZING, READY, DONE) does not latch: no exercise runs, and a
+    loaded machine that starves a live supervisor past its lease there (seen in CI while
+    the controller started) would otherwise leave a station that cannot become READY.
+
+    Cleared only by :meth:`request_reset` with the limb at rest (every joint slower than
+    ``rest_speed``). When the supervisor still reports a safe state at that moment (its
+    reset and its new state travel on different DDS entities and may arrive in either
+    order), the reset is armed for ``arm_window`` s and the latch clears when the
+    supervisor's next state that is not ESTOP / FAULT arrives within that window, the limb
+    still at rest. A supervisor that merely publishes IDLE or READY (a restarted one) never
+    clears it, and the loss of the supervisor disarms a pending reset.
 
     Pure: the caller passes the monotonic time ``now`` (s) and the joint speeds.
     """
@@ -450,6 +455,7 @@ class DriverLatch:
         self.trips = 0
         self.supervisor_seen = False
         self.supervisor_safe = False
+        self.supervisor_in_session = False
         self._armed_until: float | None = None
 
     def trip(self, reason: str) -> bool:
@@ -466,10 +472,13 @@ class DriverLatch:
         v = np.asarray(velocity, dtype=np.float64)
         return bool(v.size == 0 or (np.isfinite(v).all() and np.max(np.abs(v)) < self.rest_speed))
 
-    def on_supervisor(self, safe: bool, now: float, velocity: Sequence[float]) -> str:
-        """A supervisor state (``safe``: ESTOP or FAULT); returns what changed ('' nothing)."""
+    def on_supervisor(self, safe: bool, now: float, velocity: Sequence[float],
+                      in_session: bool = False) -> str:
+        """A supervisor state (``safe``: ESTOP or FAULT; ``in_session``: RUNNING,
+        ASSISTING or PAUSED); returns what changed ('' nothing)."""
         self.supervisor_seen = True
         self.supervisor_safe = bool(safe)
+        self.supervisor_in_session = bool(in_session)
         if safe:
             return 'latched: supervisor e-stop' if self.trip('supervisor e-stop') else ''
         if self.latched and self._armed_until is not None:
@@ -484,8 +493,11 @@ class DriverLatch:
         """The supervisor's liveliness lease expired; returns what changed ('' nothing)."""
         if not self.supervisor_seen:
             return ''
+        self._armed_until = None       # a pending reset dies with the supervisor
+        if not (self.supervisor_in_session or self.supervisor_safe):
+            return ''                  # no session under way: nothing to stop
         self.supervisor_safe = True    # nobody vouches for the session any more
-        self._armed_until = None
+        self.supervisor_in_session = False
         return 'latched: supervisor lost' if self.trip('supervisor lost') else ''
 
     def request_reset(self, now: float, velocity: Sequence[float]) -> tuple[bool, str]:
