@@ -74,6 +74,34 @@ def _stamp(msg: Any) -> float:
     return float(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
 
 
+def _shot(rig: Any, robot: str, tmp_path: Path) -> None:
+    out = DOCS_UI if os.environ.get('REHAB_UI_SCREENSHOTS') == '1' else tmp_path
+    out.mkdir(parents=True, exist_ok=True)
+    rig.patient.screenshot(path=str(out / f'patient-{robot}.png'))
+    if robot == 'elbow':
+        rig.console.set_viewport_size({'width': 1280, 'height': 900})
+        rig.console.screenshot(path=str(out / 'console-elbow.png'))
+
+
+def _bag_states(folder: Path) -> tuple[Any, Any]:
+    """Stamps (s) and positions of every robot_state in the session's bag(s)."""
+    from rclpy.serialization import deserialize_message
+
+    from rehab_interfaces.msg import RobotState
+    from rehab_metrics.core.bag import BagReader
+
+    rows: list[tuple[float, list[float]]] = []
+    for bag in sorted({p.parent for p in folder.glob('bag/*/*.mcap')}):
+        reader = BagReader(bag)
+        topics = [t for t in reader.topics if t.rsplit('/', 1)[-1] == contract.ROBOT_STATE]
+        for m in reader.raw_messages(topics):
+            msg = deserialize_message(m.data, RobotState)
+            rows.append((_stamp(msg), list(msg.position)))
+    assert rows, f'no robot_state in the bags of {folder}'
+    rows.sort(key=lambda r: r[0])
+    return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+
+
 @pytest.mark.parametrize('robot', list(ROBOTS))
 def test_every_robot_display_follows_its_robot(robot: str, rig_factory: Any,
                                                tmp_path: Path) -> None:
@@ -94,16 +122,18 @@ def test_every_robot_display_follows_its_robot(robot: str, rig_factory: Any,
     rig.spin(1.0)
     second = rig.patient.locator('#display').screenshot()
     history = rig.patient.evaluate(f'() => rehab.history.slice({before})')
-    ts = np.array([_stamp(s) for s in rig.states])
-    period = float(np.median(np.diff(ts)))   # the robot's control period
-    qs = np.array([s.position for s in rig.states])
     ranges = np.array([j['upper'] - j['lower'] for j in
                        rig.patient.evaluate('() => rehab.hello.robot.joints')])
+    # The truth is the session's bag: the recorder is a lock-step observer, so it holds every
+    # robot_state the robot passed through (this test's own reader may lose states when a
+    # lock-step station outruns it). The station is stopped to close the bag.
+    _shot(rig, robot, tmp_path)
+    page_errors = list(rig.patient.errors)
+    assert rig.station.stop() == 0, rig.station.logs()
+    ts, qs = _bag_states(rig.station.folder)
+    period = float(np.median(np.diff(ts)))   # the robot's control period
     errors, excess = [], []
     for h in history:
-        # only where this test's own robot_state copy is complete around the drawn time (a
-        # lock-step station outruns this reader, which may lose states): the bound below
-        # needs every state the robot passed through between the page's two updates
         window = (ts >= h['t'] - GAP) & (ts <= h['t'] + GAP)
         complete = window.sum() > 1 and np.max(np.diff(ts[window])) <= 2.5 * period
         if complete and ts[0] + GAP <= h['t'] <= ts[-1] - GAP:
@@ -111,7 +141,7 @@ def test_every_robot_display_follows_its_robot(robot: str, rig_factory: Any,
             err = np.abs(np.array(h['q'], dtype=float) - truth)
             # The page draws the chord between two updates (real samples at most GAP of
             # robot time apart): it may leave the curve by what the robot moves meanwhile.
-            near = qs[(ts >= h['t'] - GAP) & (ts <= h['t'] + GAP)]
+            near = qs[window]
             bound = np.max(np.abs(near - truth), axis=0) + 1e-3 * ranges
             errors.append(err / ranges)
             excess.append(float(np.max(err - bound)))
@@ -121,13 +151,7 @@ def test_every_robot_display_follows_its_robot(robot: str, rig_factory: Any,
           f'{worst * 100:.3f} % of the joint range')
     assert max(excess) <= 0.0, f'drawn value off robot_state by {max(excess):.3g} beyond bound'
     assert first != second
-    out = DOCS_UI if os.environ.get('REHAB_UI_SCREENSHOTS') == '1' else tmp_path
-    out.mkdir(parents=True, exist_ok=True)
-    rig.patient.screenshot(path=str(out / f'patient-{robot}.png'))
-    if robot == 'elbow':
-        rig.console.set_viewport_size({'width': 1280, 'height': 900})
-        rig.console.screenshot(path=str(out / 'console-elbow.png'))
-    assert not rig.patient.errors, rig.patient.errors
+    assert not page_errors, page_errors
 
 
 def test_elbow_follow_trial_from_the_console(rig_factory: Any) -> None:
