@@ -261,3 +261,18 @@ def test_nan_metrics_survive_the_store(store_url: str) -> None:
         store.record(rec, recorded_at=NOW, recorded_by='runner')
         back = store.session(rec.uid).trials[0].metrics
     assert math.isnan(back['individuation.index']) and back['task_error_rms'] == math.inf
+
+
+def test_a_new_store_folder_made_by_another_station_meanwhile_is_no_error(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Two stations open a new SQLite store at once: the folder may appear between the
+    check and the mkdir (a CI rehearsal failed with FileExistsError in the second one)."""
+    from rehab_records.core import store as store_module
+
+    lab = tmp_path / 'lab'
+    lab.mkdir(mode=0o700)
+    real_exists = Path.exists
+    monkeypatch.setattr(Path, 'exists',
+                        lambda self: False if self == lab else real_exists(self))
+    store_module._prepare_sqlite_file(lab / 'records.sqlite')
+    assert stat.S_IMODE((lab / 'records.sqlite').stat().st_mode) == 0o600

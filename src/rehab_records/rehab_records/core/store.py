@@ -72,8 +72,12 @@ def safe_url(url: str | Path) -> str:
 
 
 def _prepare_sqlite_file(path: Path) -> None:
+    """Create the store's file (0600) and folder (0700) if they are missing; safe when two
+    stations open a new store at once (either may create them first)."""
     if not path.parent.exists():
-        path.parent.mkdir(parents=True, mode=0o700)
+        # exist_ok: another process may create it between the check and the mkdir (seen in
+        # CI: two stations opening a new store, FileExistsError in the second).
+        path.parent.mkdir(parents=True, mode=0o700, exist_ok=True)
     try:
         fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
     except FileExistsError:
