@@ -50,6 +50,7 @@ from rehab_control.core.supervisor import (
     check_limits,
     robot_at_rest,
 )
+from rehab_sim.core.driver_rules import Status
 from rehab_sim.core.pseudonym import PseudonymError, check_pseudonym
 
 __all__ = ['ACTIVE', 'DEGRADED', 'SAFE', 'STATUS_ESTOP', 'STATUS_FAULT', 'SessionInfo',
@@ -63,16 +64,14 @@ ACTIVE = (State.RUNNING, State.ASSISTING, State.PAUSED)
 #: releases its own latch on our ``driver/reset`` request, one service round trip later.
 DRIVER_RELEASE_S = 1.0
 
-#: Driver status bits (rehab_interfaces/RobotState.STATUS_*).
-STATUS_WATCHDOG = 1
-STATUS_ESTOP = 4
-STATUS_REJECTED_COMMAND = 8
-STATUS_FAULT = 16
-STATUS_LOCKSTEP_MISS = 32
+#: Driver status bits (rehab_interfaces/RobotState.STATUS_*, one home: driver_rules.Status).
+STATUS_ESTOP = int(Status.ESTOP)
+STATUS_FAULT = int(Status.FAULT)
 #: Bits of a driver that is degraded but has not stopped on its own: no fresh command (its
 #: watchdog stop), the last command refused, or (lock-step) the answer missed its tick.
-DEGRADED = {STATUS_WATCHDOG: 'watchdog', STATUS_REJECTED_COMMAND: 'rejected command',
-            STATUS_LOCKSTEP_MISS: 'lock-step miss'}
+DEGRADED = {int(Status.WATCHDOG): 'watchdog', int(Status.REJECTED_COMMAND): 'rejected command',
+            int(Status.LOCKSTEP_MISS): 'lock-step miss'}
+_DEGRADED_MASK = sum(DEGRADED)
 
 
 @dataclass(frozen=True)
@@ -183,7 +182,7 @@ class SessionMonitor:
         ``degraded_timeout`` of robot time (its watchdog stop, a refused command, a missed
         lock-step answer) -> ESTOP: each alone is a safe hold for a tick, but a run of them
         is a control loop that no longer works, whether or not commands still arrive."""
-        bits = sample.status & sum(DEGRADED)
+        bits = sample.status & _DEGRADED_MASK
         if self.sup.state not in ACTIVE or not bits:
             self.degraded_since = None
             self.degraded_bits = 0
